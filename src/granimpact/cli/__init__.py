@@ -1,0 +1,51 @@
+"""The ``granimpact`` command group. Each command is thin over the Python API."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from ..errors import InputError, SimulationBlowup
+
+app = typer.Typer(
+    help="granimpact: grain-scale simulation and analysis of granular impact. "
+    "DEM quantities are in units of d (length), m (grain mass) and tau_c (time).",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+from . import analyze, dem, poncelet, shape, sweep  # noqa: E402
+
+dem.register(app)
+sweep.register(app)
+app.add_typer(poncelet.app, name="poncelet")
+app.add_typer(shape.app, name="shape")
+app.add_typer(analyze.app, name="analyze")
+
+
+def main() -> None:
+    """Console-script entry point: maps bad input to exit 2 and blow-ups to exit 3."""
+    from pydantic import ValidationError
+
+    try:
+        app()
+    except (InputError, ValidationError) as exc:
+        print(f"error: {_describe(exc)}", file=sys.stderr)
+        sys.exit(2)
+    except SimulationBlowup as exc:
+        print(f"error: simulation blew up: {exc}", file=sys.stderr)
+        sys.exit(3)
+
+
+def _describe(exc) -> str:
+    from pydantic import ValidationError
+
+    if isinstance(exc, ValidationError):
+        parts = []
+        for err in exc.errors():
+            loc = ".".join(str(p) for p in err["loc"]) or "config"
+            parts.append(f"{loc}: {err['msg']}")
+        return "; ".join(parts)
+    return str(exc)

@@ -1,0 +1,276 @@
+"""Every simulation parameter, with its unit, default and allowed range (pydantic).
+
+All DEM quantities are dimensionless: lengths in d, masses in m, times in tau_c
+(see `granimpact.units`). A TOML file holds the same sections as `ImpactConfig`:
+``[bed]``, ``[contact]`` (with ``[contact.grain]``, ``[contact.wall]``, ``[contact.intruder]``),
+``[intruder]`` and ``[run]``. Unknown keys are refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from pathlib import Path
+from typing import Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from .errors import InputError
+from .units import K_LINEAR
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+class PairParams(_Strict):
+    """Contact parameters of one pair of body kinds."""
+
+    e: float = Field(0.5, gt=0.0, le=1.0, description="coefficient of restitution, in (0, 1]")
+    mu: float = Field(0.5, ge=0.0, description="Coulomb friction coefficient, >= 0")
+    kt_ratio: float = Field(
+        0.0, ge=0.0, le=10.0,
+        description="tangential spring stiffness k_t / k_n: 0.8 = model 1 (static friction), "
+        "0 = model 2 (kinetic friction only)",
+    )
+
+
+class ContactConfig(_Strict):
+    """The contact law shared by all pairs, and the parameters of each pair kind."""
+
+    alpha: float = Field(
+        1.0, ge=1.0, le=3.0,
+        description="normal force exponent: F = k x^alpha (1 linear, 1.4 photoelastic, 1.5 Hertz)",
+    )
+    k_n: float = Field(
+        4000.0, gt=0.0,
+        description="dimensionless stiffness k = k_n m g / d; sets gravity g = pi^2/(2 k_n) in DEM units",
+    )
+    stiffness: float = Field(
+        K_LINEAR, gt=0.0,
+        description="normal stiffness k in m d^(1-alpha) / tau_c^2; pi^2/2 makes the linear "
+        "contact of two mean grains last exactly tau_c",
+    )
+    damping: Literal["paper", "exact"] = Field(
+        "paper",
+        description="normal damping from e: 'paper' gamma_n = -2 ln(e)/tau_c, 'exact' the value "
+        "that gives e exactly for two mean grains (alpha = 1); alpha != 1 always uses the "
+        "scale-free calibrated damping (see docs/physics-model.md)",
+    )
+    grain: PairParams = Field(default_factory=lambda: PairParams(e=0.5, mu=0.5, kt_ratio=0.0))
+    wall: PairParams = Field(default_factory=lambda: PairParams(e=0.1, mu=0.9, kt_ratio=0.0))
+    intruder: Optional[PairParams] = Field(
+        None, description="grain-intruder pair; None = the same as grain-grain"
+    )
+
+    @property
+    def gravity(self) -> float:
+        return math.pi**2 / (2.0 * self.k_n)
+
+    def pair(self, kind: str) -> PairParams:
+        if kind == "intruder":
+            return self.intruder or self.grain
+        return getattr(self, kind)
+
+    def with_model(self, model: int) -> "ContactConfig":
+        """Friction model 1 (k_t = 0.8 k_n) or 2 (k_t = 0) for every pair kind."""
+        if model not in (1, 2):
+            raise InputError(f"model must be 1 (static friction) or 2 (kinetic only), got {model}")
+        ratio = 0.8 if model == 1 else 0.0
+        upd = {"grain": self.grain.model_copy(update={"kt_ratio": ratio}),
+               "wall": self.wall.model_copy(update={"kt_ratio": ratio})}
+        if self.intruder is not None:
+            upd["intruder"] = self.intruder.model_copy(update={"kt_ratio": ratio})
+        return self.model_copy(update=upd)
+
+
+class BedConfig(_Strict):
+    """Geometry and preparation of the grain bed (lengths in d)."""
+
+    n: int = Field(6000, gt=0, le=2_000_000, description="number of grains, > 0")
+    width: float = Field(100.0, gt=2.0, description="periodic box width L, in d")
+    height: float = Field(60.0, gt=1.0, description="height W of the region the grains are placed in, in d")
+    polydispersity: float = Field(
+        0.2, ge=0.0, lt=1.0, description="r: diameters uniform in d(1 +- r), in [0, 1)"
+    )
+    seed: int = Field(0, ge=0, description="random seed of the grain placement and sizes")
+    wall_diameter: float = Field(1.0, gt=0.0, le=5.0, description="diameter of the wall particles, in d")
+    top_gap: float = Field(
+        40.0, ge=5.0, description="distance from the placement region to the top wall, in d"
+    )
+    settle_ke: float = Field(
+        1e-8, gt=0.0, description="settled when the kinetic energy per grain is below this, in m d^2/tau_c^2"
+    )
+    settle_drag: float = Field(
+        0.05, ge=0.0, description="temporary global drag rate while settling, in 1/tau_c"
+    )
+    relax_time: float = Field(
+        100.0, ge=0.0, description="relaxation without drag after settling, in tau_c"
+    )
+    max_settle_time: float = Field(
+        20000.0, gt=0.0, description="give up settling after this time, in tau_c"
+    )
+
+    @model_validator(mode="after")
+    def _fits(self):
+        area = self.n * math.pi / 4 * (1 + self.polydispersity**2 / 3)
+        if area > 0.8 * self.width * self.height:
+            raise ValueError(
+                f"n = {self.n} grains cover {area:.0f} d^2, more than 0.8 of the placement region "
+                f"width*height = {self.width * self.height:.0f} d^2: raise bed.height or bed.width"
+            )
+        return self
+
+
+class IntruderConfig(_Strict):
+    """The disk intruder (lengths in d, masses in m, speeds in d/tau_c)."""
+
+    diameter: float = Field(10.0, gt=0.0, description="intruder diameter D_i, in d")
+    mass: Optional[float] = Field(
+        None, gt=0.0, description="intruder mass in m; None = the grains' areal density, (D_i/d)^2"
+    )
+    x: float = Field(0.5, ge=0.0, le=1.0, description="drop position as a fraction of the box width L, in [0, 1]")
+    v0: float = Field(0.7, ge=0.0, le=20.0, description="launch speed downward, in d/tau_c, in [0, 20]")
+    gap: float = Field(0.05, ge=0.0, le=10.0, description="initial gap between intruder and surface, in d")
+
+    @property
+    def mass_value(self) -> float:
+        return self.mass if self.mass is not None else self.diameter**2
+
+
+class RunConfig(_Strict):
+    """Integration, output and stopping (times in tau_c)."""
+
+    dt: float = Field(0.02, gt=0.0, description="time step in tau_c; at most 0.1 (tau_c/10)")
+    t_max: float = Field(400.0, gt=0.0, description="stop this long after first contact, in tau_c")
+    t_contact_max: float = Field(
+        2000.0, gt=0.0, description="give up if no contact by this time after launch, in tau_c"
+    )
+    stop_at_rest: bool = Field(False, description="stop once the intruder has been at rest for rest_time")
+    rest_speed: float = Field(1e-3, gt=0.0, description="intruder speed below which it is at rest, in d/tau_c")
+    rest_time: float = Field(50.0, gt=0.0, description="time at rest before stopping, in tau_c")
+    record_every: int = Field(1, ge=1, description="record the intruder time series every k steps")
+    snapshot_every: float = Field(
+        20.0, gt=0.0, description="time between snapshots of all grains and contacts, in tau_c"
+    )
+    checkpoint_every: float = Field(
+        50.0, gt=0.0, description="time between checkpoints kept for blow-up recovery, in tau_c"
+    )
+    skin: float = Field(0.3, gt=0.0, le=2.0, description="neighbour-list skin, in d")
+    rebuild_every: int = Field(
+        0, ge=0, description="rebuild the neighbour list every k steps; 0 = when any particle moved skin/2"
+    )
+    threads: int = Field(0, ge=0, description="numba threads; 0 = all cores")
+
+    @model_validator(mode="after")
+    def _dt(self):
+        if self.dt > 0.1:
+            raise ValueError(f"dt = {self.dt} tau_c is above the stability limit tau_c/10 = 0.1")
+        return self
+
+
+class ImpactConfig(_Strict):
+    """Everything one impact run needs."""
+
+    bed: BedConfig = Field(default_factory=BedConfig)
+    contact: ContactConfig = Field(default_factory=ContactConfig)
+    intruder: IntruderConfig = Field(default_factory=IntruderConfig)
+    run: RunConfig = Field(default_factory=RunConfig)
+
+    @model_validator(mode="after")
+    def _intruder_fits(self):
+        if self.intruder.diameter >= self.bed.width:
+            raise ValueError(
+                f"intruder.diameter = {self.intruder.diameter} d must be smaller than the box "
+                f"width bed.width = {self.bed.width} d"
+            )
+        return self
+
+    def bed_key(self) -> str:
+        """Hash of everything the settled bed depends on (its cache key)."""
+        return config_hash({"bed": self.bed.model_dump(), "contact": self.contact.model_dump(),
+                            "dt": self.run.dt, "skin": self.run.skin})
+
+    def to_toml(self) -> str:
+        return dump_toml(self.model_dump(exclude_none=True))
+
+
+def config_hash(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def load_toml(path) -> ImpactConfig:
+    """Read an `ImpactConfig` from a TOML file; bad values and unknown keys raise InputError."""
+    from pydantic import ValidationError
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"config file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    try:
+        return ImpactConfig.model_validate(data)
+    except ValidationError as exc:
+        raise InputError(f"{path}: " + describe_validation(exc)) from None
+
+
+def describe_validation(exc) -> str:
+    parts = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"]) or "config"
+        msg = err["msg"].removeprefix("Value error, ")
+        parts.append(f"{loc}: {msg}")
+    return "; ".join(parts)
+
+
+def set_path(cfg: ImpactConfig, dotted: str, value) -> ImpactConfig:
+    """Return a copy of ``cfg`` with the field at ``dotted`` (e.g. 'contact.grain.mu') set."""
+    from pydantic import ValidationError
+
+    data = cfg.model_dump()
+    node = data
+    keys = dotted.split(".")
+    for k in keys[:-1]:
+        if not isinstance(node, dict) or k not in node:
+            raise InputError(f"unknown config field {dotted!r}")
+        if node[k] is None:  # e.g. contact.intruder defaults to None = same as grain
+            node[k] = dict(data["contact"]["grain"])
+        node = node[k]
+    if not isinstance(node, dict) or keys[-1] not in node:
+        raise InputError(f"unknown config field {dotted!r}")
+    node[keys[-1]] = value
+    try:
+        return ImpactConfig.model_validate(data)
+    except ValidationError as exc:
+        raise InputError(describe_validation(exc)) from None
+
+
+def dump_toml(data: dict) -> str:
+    """Minimal TOML writer for nested dicts of scalars (what our configs hold)."""
+    lines: list[str] = []
+
+    def scalar(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (int, float)):
+            return repr(v)
+        return json.dumps(str(v))
+
+    def walk(d, prefix):
+        flat = {k: v for k, v in d.items() if not isinstance(v, dict)}
+        if prefix and flat:
+            lines.append(f"[{prefix}]")
+        for k, v in flat.items():
+            lines.append(f"{k} = {scalar(v)}")
+        if flat:
+            lines.append("")
+        for k, v in d.items():
+            if isinstance(v, dict):
+                walk(v, f"{prefix}.{k}" if prefix else k)
+
+    walk(data, "")
+    return "\n".join(lines)
