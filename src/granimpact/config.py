@@ -106,6 +106,11 @@ class BedConfig(_Strict):
     settle_drag: float = Field(
         0.05, ge=0.0, description="temporary global drag rate while settling, in 1/tau_c"
     )
+    settle_mu: Optional[float] = Field(
+        0.0, ge=0.0,
+        description="friction coefficient of all contacts during the drag phase (0 packs both "
+        "friction models to the paper's 0.85-0.86); None = the material's own mu",
+    )
     relax_time: float = Field(
         100.0, ge=0.0, description="relaxation without drag after settling, in tau_c"
     )

@@ -1,0 +1,214 @@
+"""Neighbour search: a cell list for grains and wall particles, brute force for large bodies.
+
+Builds the half `ContactList` (pairs i < j within r_i + r_j + skin; a larger skin for pairs
+with a large body such as the intruder) and carries each pair's tangential spring over from the
+previous list by partner id, so contact history survives every rebuild.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .contact import WALL
+from .state import ContactList
+
+
+@nb.njit(inline="always", cache=True)
+def min_image(dx, width):
+    half = 0.5 * width
+    if dx > half:
+        dx -= width
+    elif dx < -half:
+        dx += width
+    return dx
+
+
+@nb.njit(cache=True)
+def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cell_items,
+              ncx, ncy, xoffs, skin, skin_big, out, o):
+    """Count (out is None-like: len 0) or write the partners j > i of body i; returns the count."""
+    write = out.shape[0] > 0
+    c = 0
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    ri = radius[i]
+    ki = kind[i]
+    n = pos.shape[0]
+    if is_big[i]:
+        for m in range(i + 1, n):
+            if ki == WALL and kind[m] == WALL:
+                continue
+            dx = min_image(xi - pos[m, 0], width)
+            dy = yi - pos[m, 1]
+            cut = ri + radius[m] + skin_big
+            if dx * dx + dy * dy < cut * cut:
+                if write:
+                    out[o + c] = m
+                c += 1
+        return c
+    cell = cell_of[i]
+    cx = cell % ncx
+    cy = cell // ncx
+    for oy in range(-1, 2):
+        yy = cy + oy
+        if yy < 0 or yy >= ncy:
+            continue
+        for ox in xoffs:
+            xx = (cx + ox) % ncx
+            cc = yy * ncx + xx
+            for q in range(cell_start[cc], cell_start[cc + 1]):
+                m = cell_items[q]
+                if m <= i:
+                    continue
+                if ki == WALL and kind[m] == WALL:
+                    continue
+                dx = min_image(xi - pos[m, 0], width)
+                dy = yi - pos[m, 1]
+                cut = ri + radius[m] + skin
+                if dx * dx + dy * dy < cut * cut:
+                    if write:
+                        out[o + c] = m
+                    c += 1
+    for b in bigs:
+        if b <= i:
+            continue
+        dx = min_image(xi - pos[b, 0], width)
+        dy = yi - pos[b, 1]
+        cut = ri + radius[b] + skin_big
+        if dx * dx + dy * dy < cut * cut:
+            if write:
+                out[o + c] = b
+            c += 1
+    return c
+
+
+@nb.njit(parallel=True, cache=True)
+def _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cell_items,
+                ncx, ncy, xoffs, skin, skin_big):
+    n = pos.shape[0]
+    counts = np.zeros(n, np.int64)
+    dummy = np.zeros(0, np.int32)
+    for i in nb.prange(n):
+        counts[i] = _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
+                              cell_items, ncx, ncy, xoffs, skin, skin_big, dummy, 0)
+    start = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        start[i + 1] = start[i] + counts[i]
+    pj = np.empty(start[n], np.int32)
+    for i in nb.prange(n):
+        o = start[i]
+        c = _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
+                      cell_items, ncx, ncy, xoffs, skin, skin_big, pj, o)
+        # insertion sort of the row: partner order fixes the summation order
+        for a in range(o + 1, o + c):
+            v = pj[a]
+            b = a - 1
+            while b >= o and pj[b] > v:
+                pj[b + 1] = pj[b]
+                b -= 1
+            pj[b + 1] = v
+    return start, pj
+
+
+@nb.njit(parallel=True, cache=True)
+def _carry_springs(start, pj, ostart, oj, ospring):
+    n = start.shape[0] - 1
+    spring = np.zeros((pj.shape[0], 2))
+    for i in nb.prange(n):
+        if ostart.shape[0] != start.shape[0]:
+            continue
+        q = ostart[i]
+        qe = ostart[i + 1]
+        for p in range(start[i], start[i + 1]):
+            j = pj[p]
+            while q < qe and oj[q] < j:
+                q += 1
+            if q < qe and oj[q] == j:
+                spring[p, 0] = ospring[q, 0]
+                spring[p, 1] = ospring[q, 1]
+    return spring
+
+
+@nb.njit(cache=True)
+def _reverse(start, pj, n):
+    rstart = np.zeros(n + 1, np.int64)
+    for p in range(pj.shape[0]):
+        rstart[pj[p] + 1] += 1
+    for i in range(n):
+        rstart[i + 1] += rstart[i]
+    fill = rstart[:-1].copy()
+    rev = np.empty(pj.shape[0], np.int64)
+    for p in range(pj.shape[0]):
+        j = pj[p]
+        rev[fill[j]] = p
+        fill[j] += 1
+    return rstart, rev
+
+
+@nb.njit(cache=True)
+def _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncell):
+    n = pos.shape[0]
+    cell_of = np.full(n, -1, np.int64)
+    counts = np.zeros(ncell + 1, np.int64)
+    wx = width / ncx
+    for i in small_idx:
+        cx = int(pos[i, 0] / wx)
+        cx = min(max(cx, 0), ncx - 1)
+        cy = int((pos[i, 1] - ymin) / cs)
+        cy = min(max(cy, 0), ncy - 1)
+        c = cy * ncx + cx
+        cell_of[i] = c
+        counts[c + 1] += 1
+    for c in range(ncell):
+        counts[c + 1] += counts[c]
+    fill = counts[:-1].copy()
+    items = np.empty(small_idx.shape[0], np.int64)
+    for i in small_idx:  # increasing index: cells list their members in index order
+        c = cell_of[i]
+        items[fill[c]] = i
+        fill[c] += 1
+    return cell_of, counts, items
+
+
+class NeighborSearch:
+    """Rebuilds the contact list; bodies with radius > ``big_radius`` are searched brute force."""
+
+    def __init__(self, skin: float = 0.3, skin_big: float = 1.0, big_radius: float = 2.0):
+        self.skin = float(skin)
+        self.skin_big = float(max(skin_big, skin))
+        self.big_radius = float(big_radius)
+
+    def build(self, state, old: ContactList | None = None) -> ContactList:
+        pos, radius, kind, width = state.pos, state.radius, state.kind, state.width
+        n = state.n
+        is_big = radius > self.big_radius
+        small_idx = np.flatnonzero(~is_big).astype(np.int64)
+        bigs = np.flatnonzero(is_big).astype(np.int64)
+        rmax = radius[small_idx].max() if small_idx.size else 0.5
+        cs = 2.0 * rmax + self.skin
+        ncx = max(1, int(width // cs))
+        xoffs = np.unique(np.array([(-1) % ncx, 0, 1 % ncx], np.int64))
+        if small_idx.size:
+            ymin = pos[small_idx, 1].min()
+            ymax = pos[small_idx, 1].max()
+        else:
+            ymin = ymax = 0.0
+        ncy = int((ymax - ymin) // cs) + 1
+        cell_of, cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
+        start, pj = _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
+                                items, ncx, ncy, xoffs, self.skin, self.skin_big)
+        if old is not None and len(old.start) == n + 1:
+            spring = _carry_springs(start, pj, old.start, old.j, old.spring)
+            builds = old.builds + 1
+        else:
+            spring = np.zeros((len(pj), 2))
+            builds = 1
+        fpair = np.zeros((len(pj), 4))  # recomputed by the force pass before any use
+        rstart, rev = _reverse(start, pj, n)
+        return ContactList(start, pj, spring, fpair, rstart, rev, pos.copy(), builds)
+
+    def big_indices(self, state) -> np.ndarray:
+        return np.flatnonzero(state.radius > self.big_radius)

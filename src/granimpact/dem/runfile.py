@@ -1,0 +1,193 @@
+"""Run files: one HDF5 file per impact run, plus a CSV of the intruder time series.
+
+Layout (documented in docs/runfile.md):
+
+    /                     attrs: format, version, config (JSON), units (JSON), summary (JSON),
+                                 box (JSON), created (the only timestamp)
+    /series/<column>      intruder time series, one float64 dataset per column
+    /bodies/{radius,mass,kind}   per-body constants (kind: 0 grain, 1 wall, 2 intruder)
+    /snapshots/NNNNN      attrs: t (tau_c since first contact), step
+        pos, vel, omega, force, stress        per body
+        contacts/{i,j,fn,ft,nx,ny,cx,cy}      touching pairs
+    /checkpoint           (only in checkpoint files) full state + contact list
+
+Arrays are chunked and gzip-compressed; dataset timestamps are off so that the same run gives
+the same bytes apart from the ``created`` attribute.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+
+from ..errors import InputError
+from ..fileio import atomic_path
+
+RUN_FORMAT = "granimpact-run"
+RUN_VERSION = 1
+
+SERIES_COLUMNS = ("t", "z", "vz", "az", "x", "y", "vx", "vy", "omega", "theta", "fx", "fy",
+                  "torque", "e_kin", "e_el", "e_pot", "e_diss")
+SERIES_UNITS = {"t": "tau_c", "z": "d", "vz": "d/tau_c", "az": "d/tau_c^2", "x": "d", "y": "d",
+                "vx": "d/tau_c", "vy": "d/tau_c", "omega": "1/tau_c", "theta": "rad",
+                "fx": "m d/tau_c^2", "fy": "m d/tau_c^2", "torque": "m d^2/tau_c^2",
+                "e_kin": "m d^2/tau_c^2", "e_el": "m d^2/tau_c^2", "e_pot": "m d^2/tau_c^2",
+                "e_diss": "m d^2/tau_c^2"}
+CONTACT_FIELDS = ("i", "j", "fn", "ft", "nx", "ny", "cx", "cy")
+
+
+def _ds(group, name, data):
+    data = np.asarray(data)
+    kw = {}
+    if data.size > 64:
+        kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True, "chunks": True}
+    return group.create_dataset(name, data=data, track_times=False, **kw)
+
+
+class RunWriter:
+    """Writes a run file incrementally into a temporary file; `close()` renames it."""
+
+    def __init__(self, path, config: dict, units: dict, radius, mass, kind, box: dict):
+        self.path = Path(path)
+        self._ctx = atomic_path(self.path)
+        self._tmp = self._ctx.__enter__()
+        self.f = h5py.File(self._tmp, "w", track_order=True)
+        a = self.f.attrs
+        a["format"] = RUN_FORMAT
+        a["version"] = RUN_VERSION
+        a["config"] = json.dumps(config, sort_keys=True)
+        a["units"] = json.dumps(units, sort_keys=True)
+        a["box"] = json.dumps(box, sort_keys=True)
+        a["series_units"] = json.dumps(SERIES_UNITS)
+        b = self.f.create_group("bodies")
+        _ds(b, "radius", radius)
+        _ds(b, "mass", mass)
+        _ds(b, "kind", np.asarray(kind, np.int8))
+        self.snaps = self.f.create_group("snapshots")
+        self.n_snap = 0
+
+    def snapshot(self, t: float, step: int, pos, vel, omega, force, stress, contacts: dict):
+        g = self.snaps.create_group(f"{self.n_snap:05d}")
+        g.attrs["t"] = float(t)
+        g.attrs["step"] = int(step)
+        for name, arr in (("pos", pos), ("vel", vel), ("omega", omega), ("force", force),
+                          ("stress", stress)):
+            _ds(g, name, arr)
+        c = g.create_group("contacts")
+        for k in CONTACT_FIELDS:
+            _ds(c, k, contacts[k])
+        self.n_snap += 1
+
+    def close(self, series: dict, summary: dict, csv: bool = True) -> Path:
+        s = self.f.create_group("series")
+        for k in SERIES_COLUMNS:
+            _ds(s, k, np.asarray(series[k], np.float64))
+        self.f.attrs["summary"] = json.dumps(summary, sort_keys=True)
+        self.f.attrs["created"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        self.f.close()
+        self._ctx.__exit__(None, None, None)
+        if csv:
+            frame = pd.DataFrame({k: series[k] for k in SERIES_COLUMNS})
+            with atomic_path(self.path.with_suffix(".csv")) as tmp:
+                frame.to_csv(tmp, index=False, float_format="%.10g")
+        return self.path
+
+    def abort(self, exc) -> None:
+        """Drop the temporary file (nothing half-written keeps the final name)."""
+        try:
+            self.f.close()
+        finally:
+            self._ctx.__exit__(type(exc), exc, None)
+
+
+@dataclass
+class Snapshot:
+    """All bodies and touching pairs at one instant (DEM units)."""
+
+    t: float
+    step: int
+    pos: np.ndarray
+    vel: np.ndarray
+    omega: np.ndarray
+    radius: np.ndarray
+    mass: np.ndarray
+    kind: np.ndarray
+    force: np.ndarray      # sum of contact-force magnitudes on each body
+    stress: np.ndarray     # (N, 3): sxx, syy, sxy, Love-Weber, compression positive
+    contacts: dict
+    width: float
+
+    @property
+    def intruder_index(self) -> int:
+        idx = np.flatnonzero(self.kind == 2)
+        return int(idx[0]) if idx.size else -1
+
+
+class Run:
+    """A run file read back: config, summary, the intruder time series and snapshots."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        try:
+            f = h5py.File(self.path, "r")
+        except (OSError, FileNotFoundError) as exc:
+            raise InputError(f"cannot open run file {self.path}: {exc}") from None
+        with f:
+            if f.attrs.get("format") != RUN_FORMAT:
+                raise InputError(f"{self.path} is not a granimpact run file")
+            self.config = json.loads(f.attrs["config"])
+            self.units = json.loads(f.attrs["units"])
+            self.summary = json.loads(f.attrs["summary"])
+            self.box = json.loads(f.attrs["box"])
+            self.series = pd.DataFrame({k: f["series"][k][()] for k in SERIES_COLUMNS})
+            self.radius = f["bodies/radius"][()]
+            self.mass = f["bodies/mass"][()]
+            self.kind = f["bodies/kind"][()]
+            self.snapshot_times = np.array([f["snapshots"][k].attrs["t"] for k in f["snapshots"]])
+            self._snap_names = list(f["snapshots"])
+
+    @property
+    def intruder_mass(self) -> float:
+        return float(self.summary["intruder_mass"])
+
+    @property
+    def intruder_diameter(self) -> float:
+        return float(self.config["intruder"]["diameter"])
+
+    @property
+    def g(self) -> float:
+        return float(self.summary["gravity"])
+
+    @property
+    def dt(self) -> float:
+        return float(self.config["run"]["dt"])
+
+    @property
+    def n_snapshots(self) -> int:
+        return len(self._snap_names)
+
+    def snapshot(self, k: int) -> Snapshot:
+        with h5py.File(self.path, "r") as f:
+            g = f["snapshots"][self._snap_names[k]]
+            c = g["contacts"]
+            return Snapshot(t=float(g.attrs["t"]), step=int(g.attrs["step"]),
+                            pos=g["pos"][()], vel=g["vel"][()], omega=g["omega"][()],
+                            radius=self.radius, mass=self.mass, kind=self.kind,
+                            force=g["force"][()], stress=g["stress"][()],
+                            contacts={k: c[k][()] for k in CONTACT_FIELDS},
+                            width=float(self.box["width"]))
+
+    def snapshots(self):
+        for k in range(self.n_snapshots):
+            yield self.snapshot(k)
+
+
+def load_run(path) -> Run:
+    """Read a run file back into arrays (one call)."""
+    return Run(path)

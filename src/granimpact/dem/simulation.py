@@ -1,0 +1,182 @@
+"""The time-stepping driver: a state, a contact law, neighbour search and the kernels.
+
+`Simulation` knows nothing about beds or intruders; callers (bed settling, impacts, the
+collision check) drive it with `run(nsteps, every, callback)`.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..config import ContactConfig
+from ..errors import InputError, SimulationBlowup
+from . import kernels
+from .contact import GRAIN, ContactTable
+from .neighbors import NeighborSearch
+from .state import State
+
+MAX_DT = 0.1  # tau_c/10: above this the linear contact is badly resolved
+
+
+def set_threads(threads: int | None) -> int:
+    """Use ``threads`` numba threads (0 or None: all cores); returns the number in use."""
+    if threads:
+        numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    else:
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    return numba.get_num_threads()
+
+
+class Simulation:
+    """Velocity-Verlet integration of frictional disks in a box periodic in x.
+
+    Parameters (DEM units): ``dt`` in tau_c (at most 0.1), ``gravity`` in d/tau_c^2 (default
+    from ``contact.k_n``), ``skin`` and ``skin_big`` (pairs with a large body) in d, ``drag`` a
+    global velocity damping rate in 1/tau_c (bed settling only), ``rebuild_every`` 0 for
+    rebuilds on displacement or a fixed period in steps.
+    """
+
+    def __init__(self, state: State, contact: ContactConfig, dt: float = 0.02,
+                 gravity: float | None = None, skin: float = 0.3, skin_big: float = 1.0,
+                 rebuild_every: int = 0, threads: int | None = 0, drag: float = 0.0,
+                 check_every: int = 100):
+        if not 0 < dt <= MAX_DT:
+            raise InputError(f"run.dt = {dt} tau_c is outside (0, {MAX_DT}] (tau_c/10 at most)")
+        self.state = state
+        self.contact = contact
+        self.table = ContactTable(contact)
+        self.dt = float(dt)
+        self.gravity = contact.gravity if gravity is None else float(gravity)
+        self.drag = float(drag)
+        self.rebuild_every = int(rebuild_every)
+        self.check_every = int(check_every)
+        self.threads = set_threads(threads)
+        grains = state.radius[state.kind == GRAIN]
+        big = max(1.0, 3.0 * float(np.median(grains))) if grains.size else 1.0
+        self.search = NeighborSearch(skin, skin_big, big_radius=big)
+        self.steps = 0
+        self.clist = None
+        self.refresh()
+
+    # -- set-up -------------------------------------------------------------------------
+    def refresh(self) -> None:
+        """Recompute derived per-body arrays and the contact list (after adding a body)."""
+        s = self.state
+        self.inv_mass = s.inv_mass
+        self.inv_inertia = s.inv_inertia
+        self.is_big = s.radius > self.search.big_radius
+        self.big = np.flatnonzero(self.is_big)
+        self.clist = self.search.build(s, self.clist if self.clist is not None and
+                                       len(self.clist.start) == s.n + 1 else None)
+        self.epair = np.zeros(self.clist.n_pairs)
+        self._forces(want_energy=True)
+
+    def _rebuild(self) -> None:
+        self.clist = self.search.build(self.state, self.clist)
+        self.epair = np.zeros(self.clist.n_pairs)
+
+    def _forces(self, want_energy: bool, half_dt: float = 0.0) -> None:
+        s, c = self.state, self.clist
+        kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.inv_mass, s.kind, c.start,
+                            c.j, c.spring, c.fpair, self.epair, self.table.params, s.width,
+                            self.dt, want_energy)
+        kernels.sum_kick(s.vel, s.omega, s.radius, self.inv_mass, self.inv_inertia, s.kind,
+                         c.start, c.rstart, c.rev, c.fpair, s.force, s.torque, self.gravity,
+                         self.drag, half_dt)
+
+    def _needs_rebuild(self, moved: int) -> bool:
+        if self.rebuild_every:
+            return self.steps % self.rebuild_every == 0
+        if moved:
+            return True
+        if self.big.size:
+            s = self.state
+            d = s.pos[self.big] - self.clist.pos_at_build[self.big]
+            d[:, 0] -= s.width * np.round(d[:, 0] / s.width)
+            lim = self.search.skin_big - 0.5 * self.search.skin
+            return bool(np.any(np.einsum("ij,ij->i", d, d) > lim * lim))
+        return False
+
+    # -- stepping -----------------------------------------------------------------------
+    def run(self, nsteps: int, every: int = 0, callback=None) -> None:
+        """Advance ``nsteps``; after each step that is a multiple of ``every`` call
+        ``callback(self)`` with the elastic energy of that step available in ``self.epair``.
+        The callback may return True to stop early."""
+        s = self.state
+        thr2 = (0.5 * self.search.skin) ** 2
+        for _ in range(int(nsteps)):
+            moved = kernels.kick_drift(s.pos, s.vel, s.omega, s.theta, self.inv_mass,
+                                       self.inv_inertia, s.kind, s.force, s.torque,
+                                       self.gravity, self.drag, self.dt, s.width,
+                                       self.clist.pos_at_build, self.is_big, thr2)
+            self.steps += 1
+            s.time += self.dt
+            if self._needs_rebuild(moved):
+                self._rebuild()
+            want = bool(every) and self.steps % every == 0
+            self._forces(want, 0.5 * self.dt)
+            if self.check_every and self.steps % self.check_every == 0:
+                self.check_health()
+            if want and callback is not None and callback(self):
+                return
+
+    def check_health(self) -> None:
+        s, c = self.state, self.clist
+        worst, bad = kernels.max_overlap_ratio(s.pos, s.radius, c.start, c.j, s.width)
+        if bad or not np.all(np.isfinite(s.vel)):
+            raise SimulationBlowup(f"non-finite positions or velocities at t = {s.time:.3f} tau_c")
+        if worst > 0.5:
+            raise SimulationBlowup(
+                f"overlap of {worst:.2f} diameters (limit 0.5) at t = {s.time:.3f} tau_c: "
+                "the time step is too large for this stiffness and speed")
+
+    # -- observables --------------------------------------------------------------------
+    def energies(self) -> dict:
+        """Kinetic, gravitational and elastic energy (m d^2/tau_c^2), valid in a callback."""
+        s = self.state
+        ek, ep, ee = kernels.energies(s.pos, s.vel, s.omega, s.mass, self.inv_inertia, s.kind,
+                                      self.gravity, self.epair)
+        return {"e_kin": ek, "e_pot": ep, "e_el": ee}
+
+    def contacts(self) -> dict:
+        """The touching pairs: i, j, normal force fn, tangential force ft (along
+        t = (-n_y, n_x)), unit normal n (from j to i) and contact point c."""
+        s, c = self.state, self.clist
+        i = c.first()
+        j = c.j.astype(np.int64)
+        d = s.pos[i] - s.pos[j]
+        d[:, 0] -= s.width * np.round(d[:, 0] / s.width)
+        r = np.hypot(d[:, 0], d[:, 1])
+        x = s.radius[i] + s.radius[j] - r
+        on = x > 0
+        i, j, d, r, x = i[on], j[on], d[on], r[on], x[on]
+        n = d / r[:, None]
+        cpt = s.pos[i] - (s.radius[i] - 0.5 * x)[:, None] * n
+        cpt[:, 0] %= s.width
+        fp = c.fpair[on]
+        return {"i": i.astype(np.int32), "j": j.astype(np.int32), "fn": fp[:, 2], "ft": fp[:, 3],
+                "nx": n[:, 0], "ny": n[:, 1], "cx": cpt[:, 0], "cy": cpt[:, 1],
+                "overlap": x, "fx": fp[:, 0], "fy": fp[:, 1]}
+
+    def body_loads(self, contacts: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Per body: the sum of contact-force magnitudes, and the Love-Weber stress
+        [sxx, syy, sxy] (compression positive, force/length) over the disk area."""
+        s = self.state
+        ct = contacts if contacts is not None else self.contacts()
+        i, j = ct["i"], ct["j"]
+        fmag = np.hypot(ct["fx"], ct["fy"])
+        load = np.zeros(s.n)
+        np.add.at(load, i, fmag)
+        np.add.at(load, j, fmag)
+        sig = np.zeros((s.n, 3))
+        n = np.stack([ct["nx"], ct["ny"]], axis=1)
+        f = np.stack([ct["fx"], ct["fy"]], axis=1)
+        for idx, sign in ((i, -1.0), (j, 1.0)):
+            b = sign * (s.radius[idx] - 0.5 * ct["overlap"])[:, None] * n  # centre -> contact
+            fb = -sign * f  # force on this body: +f on i, -f on j
+            np.add.at(sig[:, 0], idx, -b[:, 0] * fb[:, 0])
+            np.add.at(sig[:, 1], idx, -b[:, 1] * fb[:, 1])
+            np.add.at(sig[:, 2], idx, -0.5 * (b[:, 0] * fb[:, 1] + b[:, 1] * fb[:, 0]))
+        sig /= (np.pi * s.radius**2)[:, None]
+        return load, sig
