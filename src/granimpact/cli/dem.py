@@ -1,7 +1,245 @@
-"""CLI for the DEM engine (placeholder)."""
+"""CLI of the DEM engine: bed, impact, contact-check, demo, config."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Optional
 
 import typer
 
+from .common import JSON_HELP, console, emit
+
+Opt = typer.Option
+
+# Options shared by the commands that build an ImpactConfig (None = keep the config's value).
+CONFIG_HELP = "TOML file holding any of the sections [bed], [contact], [intruder], [run]; flags override it."
+
+
+def build_config(config: Optional[Path] = None, **flags):
+    """ImpactConfig from an optional TOML file, then the CLI flags that were given."""
+    from ..config import ImpactConfig, load_toml, set_path
+
+    cfg = load_toml(config) if config else ImpactConfig()
+    model = flags.pop("model", None)
+    if model is not None:
+        cfg = cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
+        cfg = ImpactConfig.model_validate(cfg.model_dump())
+    paths = {
+        "n": "bed.n", "width": "bed.width", "height": "bed.height",
+        "polydispersity": "bed.polydispersity", "seed": "bed.seed",
+        "e": "contact.grain.e", "mu": "contact.grain.mu", "alpha": "contact.alpha",
+        "damping": "contact.damping", "k_n": "contact.k_n", "stiffness": "contact.stiffness",
+        "v0": "intruder.v0", "x": "intruder.x", "diameter": "intruder.diameter",
+        "mass": "intruder.mass", "dt": "run.dt", "t_max": "run.t_max",
+        "record_every": "run.record_every", "snapshot_every": "run.snapshot_every",
+        "stop_at_rest": "run.stop_at_rest", "threads": "run.threads",
+    }
+    for key, value in flags.items():
+        if value is not None:
+            cfg = set_path(cfg, paths[key], value)
+    return cfg
+
+
+def _progress(description: str, enabled: bool = True):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    return Progress(TextColumn(description), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                    TimeElapsedColumn(), TimeRemainingColumn(), console=console,
+                    disable=not enabled, transient=False)
+
+
+def _bed(cfg, cache, threads, quiet=False):
+    from ..dem.bed import default_cache_dir, prepare_bed
+
+    cache = cache or default_cache_dir()
+    path = Path(cache) / f"bed-{cfg.bed_key()}.h5"
+    cached = path.exists()
+    with _progress("settling bed" if not cached else "loading bed", not quiet) as prog:
+        task = prog.add_task("bed", total=1.0)
+
+        def cb(t, ke):
+            # drag phase ends when KE/grain < threshold: show progress on a log scale
+            frac = min(0.99, max(0.0, math.log10(max(ke, 1e-30) / 1e-2) /
+                                 math.log10(cfg.bed.settle_ke / 1e-2)))
+            prog.update(task, completed=frac)
+
+        bed = prepare_bed(cfg, cache_dir=cache, threads=threads, progress=cb)
+        prog.update(task, completed=1.0)
+    return bed, path, cached
+
 
 def register(app: typer.Typer) -> None:
-    pass
+    @app.command("bed")
+    def bed_cmd(
+        config: Optional[Path] = Opt(None, "--config", help=CONFIG_HELP),
+        n: Optional[int] = Opt(None, help="number of grains (default 6000), > 0"),
+        width: Optional[float] = Opt(None, help="periodic box width L [d] (default 100)"),
+        height: Optional[float] = Opt(None, help="height W of the placement region [d] (default 60)"),
+        polydispersity: Optional[float] = Opt(None, help="r: diameters uniform in d(1±r), in [0, 1) (default 0.2)"),
+        seed: Optional[int] = Opt(None, help="random seed of placement and sizes (default 0)"),
+        model: Optional[int] = Opt(None, help="friction model: 1 = static (k_t = 0.8 k_n), 2 = kinetic only (k_t = 0)"),
+        e: Optional[float] = Opt(None, help="grain-grain restitution, in (0, 1] (default 0.5)"),
+        mu: Optional[float] = Opt(None, help="grain-grain friction coefficient, >= 0 (default 0.5)"),
+        alpha: Optional[float] = Opt(None, help="normal force exponent, F = k x^alpha, in [1, 3] (default 1)"),
+        threads: Optional[int] = Opt(None, help="numba threads; 0 = all cores"),
+        cache: Optional[Path] = Opt(None, help="bed cache folder (default $GRANIMPACT_CACHE or ~/.cache/granimpact/beds)"),
+        as_json: bool = Opt(False, "--json", help=JSON_HELP),
+    ):
+        """Prepare (or load from the cache) a settled bed and report its statistics:
+        surface height [d], bulk packing fraction, mean coordination number."""
+        cfg = build_config(config, n=n, width=width, height=height, polydispersity=polydispersity,
+                           seed=seed, model=model, e=e, mu=mu, alpha=alpha, threads=threads)
+        bed, path, cached = _bed(cfg, cache, cfg.run.threads, quiet=as_json)
+        st = bed.stats
+        emit({"path": str(path), "cached": cached, "key": bed.key, "grains": st["grains"],
+              "surface_height": st["surface_height"], "packing_fraction": st["packing_fraction"],
+              "coordination": st["coordination"], "rattler_fraction": st["rattler_fraction"],
+              "ke_final": st["ke_final"], "settle_time": st["t_total"],
+              "settle_wall_s": st["settle_wall_s"], "units": "d, m, tau_c"}, as_json, "bed")
+
+    @app.command("impact")
+    def impact_cmd(
+        config: Optional[Path] = Opt(None, "--config", help=CONFIG_HELP),
+        v0: Optional[float] = Opt(None, help="launch speed [d/tau_c], in [0, 20] (default 0.7)"),
+        model: Optional[int] = Opt(None, help="friction model: 1 = static (k_t = 0.8 k_n), 2 = kinetic only (k_t = 0, the default)"),
+        e: Optional[float] = Opt(None, help="grain-grain (and grain-intruder) restitution, in (0, 1] (default 0.5)"),
+        mu: Optional[float] = Opt(None, help="grain-grain (and grain-intruder) friction, >= 0 (default 0.5)"),
+        alpha: Optional[float] = Opt(None, help="normal force exponent, in [1, 3] (default 1)"),
+        x: Optional[float] = Opt(None, "--x", help="drop position as a fraction of the box width L, in [0, 1] (default 0.5)"),
+        diameter: Optional[float] = Opt(None, help="intruder diameter D_i [d] (default 10)"),
+        mass: Optional[float] = Opt(None, help="intruder mass [m] (default (D_i/d)^2: the grains' areal density)"),
+        t_max: Optional[float] = Opt(None, help="simulated time after first contact [tau_c] (default 400)"),
+        dt: Optional[float] = Opt(None, help="time step [tau_c], at most 0.1 (default 0.02)"),
+        record_every: Optional[int] = Opt(None, help="record the intruder every k steps (default 1)"),
+        snapshot_every: Optional[float] = Opt(None, help="time between grain/contact snapshots [tau_c] (default 20)"),
+        stop_at_rest: Optional[bool] = Opt(None, "--stop-at-rest/--no-stop-at-rest", help="stop once the intruder has been at rest for run.rest_time [tau_c]"),
+        n: Optional[int] = Opt(None, help="number of grains of the bed (default 6000)"),
+        width: Optional[float] = Opt(None, help="bed width L [d] (default 100)"),
+        height: Optional[float] = Opt(None, help="bed placement height W [d] (default 60)"),
+        seed: Optional[int] = Opt(None, help="bed seed (default 0)"),
+        threads: Optional[int] = Opt(None, help="numba threads; 0 = all cores"),
+        cache: Optional[Path] = Opt(None, help="bed cache folder"),
+        out: Path = Opt(Path("runs"), "--out", help="folder for the run file (.h5) and its CSV"),
+        name: Optional[str] = Opt(None, help="run file name without extension (default impact-<config hash>)"),
+        as_json: bool = Opt(False, "--json", help=JSON_HELP),
+    ):
+        """Drop a disk intruder on a settled bed; write a run file and print the summary:
+        z_stop, z_max, z_final [d], t_stop [tau_c], speed in particle-steps/s."""
+        from ..config import config_hash
+        from ..dem.impact import run_impact
+
+        cfg = build_config(config, v0=v0, model=model, e=e, mu=mu, alpha=alpha, x=x,
+                           diameter=diameter, mass=mass, t_max=t_max, dt=dt,
+                           record_every=record_every, snapshot_every=snapshot_every,
+                           stop_at_rest=stop_at_rest, n=n, width=width, height=height,
+                           seed=seed, threads=threads)
+        bed, _, _ = _bed(cfg, cache, cfg.run.threads, quiet=as_json)
+        path = Path(out) / f"{name or 'impact-' + config_hash(cfg.model_dump())}.h5"
+        with _progress("impact", not as_json) as prog:
+            task = prog.add_task("impact", total=1.0)
+            res = run_impact(cfg, out=path, bed=bed, progress=lambda f: prog.update(task, completed=f))
+        s = dict(res.summary)
+        s["path"] = str(path)
+        s["csv"] = str(path.with_suffix(".csv"))
+        s["units"] = "lengths d, times tau_c"
+        emit(s, as_json, "impact")
+
+    @app.command("contact-check")
+    def contact_check(
+        pair: str = Opt("grain", help="the second body: grain, wall (fixed particle) or intruder"),
+        v: float = Opt(0.1, "--v", help="impact speed [d/tau_c], > 0"),
+        angle: float = Opt(0.0, help="angle between the velocity and the line of centres [rad], in (-pi/2, pi/2)"),
+        e: Optional[float] = Opt(None, help="restitution of that pair, in (0, 1] (default: the config's)"),
+        mu: Optional[float] = Opt(None, help="friction of that pair, >= 0"),
+        model: Optional[int] = Opt(None, help="friction model 1 (k_t = 0.8 k_n) or 2 (k_t = 0)"),
+        alpha: Optional[float] = Opt(None, help="normal force exponent, in [1, 3]"),
+        damping: Optional[str] = Opt(None, help="'paper' (-2 ln e / tau_c) or 'exact'"),
+        diameter: float = Opt(1.0, help="diameter of the second body [d] (the first is a mean grain)"),
+        dt: float = Opt(0.002, help="time step [tau_c] (small: this measures the law, not the integrator)"),
+        config: Optional[Path] = Opt(None, "--config", help=CONFIG_HELP),
+        as_json: bool = Opt(False, "--json", help=JSON_HELP),
+    ):
+        """Simulate one two-body collision and print the measured restitution and contact
+        duration [tau_c] next to the requested e (the paper's damping formula misses it)."""
+        from ..config import set_path
+        from ..dem.collision import binary_collision
+        from ..errors import InputError
+
+        if pair not in ("grain", "wall", "intruder"):
+            raise InputError(f"--pair must be grain, wall or intruder, got {pair!r}")
+        cfg = build_config(config, model=model, alpha=alpha, damping=damping)
+        target = pair if pair != "intruder" else "intruder"
+        if e is not None:
+            cfg = set_path(cfg, f"contact.{target}.e", e)
+        if mu is not None:
+            cfg = set_path(cfg, f"contact.{target}.mu", mu)
+        r = binary_collision(cfg.contact, pair, speed=v, angle=angle, diameters=(1.0, diameter), dt=dt)
+        r["requested_e"] = cfg.contact.pair(pair).e
+        r["damping"] = cfg.contact.damping
+        r["alpha"] = cfg.contact.alpha
+        r["units"] = "duration tau_c, impulses m d/tau_c"
+        emit(r, as_json, "contact-check")
+
+    @app.command("config")
+    def config_cmd(
+        config: Optional[Path] = Opt(None, "--config", help="start from this TOML file instead of the defaults"),
+        out: Optional[Path] = Opt(None, "--out", help="write the TOML here instead of printing it"),
+        as_json: bool = Opt(False, "--json", help="print the config as one JSON object"),
+    ):
+        """Print every parameter (the defaults, or a file's values) as TOML: a starting point
+        for --config. Units: lengths d, masses m, times tau_c."""
+        from ..fileio import write_text_atomic
+
+        cfg = build_config(config)
+        if as_json:
+            emit(cfg.model_dump(), True)
+        elif out:
+            write_text_atomic(out, cfg.to_toml())
+            console.print(f"wrote {out}")
+        else:
+            print(cfg.to_toml())
+
+    @app.command("demo")
+    def demo(
+        out: Path = Opt(Path("granimpact-demo"), "--out", help="folder for the run file and the plots"),
+        quick: bool = Opt(False, help="a small bed (1500 grains, 50 d wide) and 150 tau_c, for a first look"),
+        model: int = Opt(2, help="friction model 1 (static) or 2 (kinetic only)"),
+        threads: Optional[int] = Opt(None, help="numba threads; 0 = all cores"),
+        cache: Optional[Path] = Opt(None, help="bed cache folder"),
+        as_json: bool = Opt(False, "--json", help=JSON_HELP),
+    ):
+        """The main job in one command: a bed, an impact at v0 = 0.7 d/tau_c, and plots of
+        z(t) and of the bed coloured by force magnitude, written to --out."""
+        from ..dem.impact import run_impact
+        from ..dem.runfile import load_run
+        from ..plots import plot_depth, plot_grains, save
+
+        flags = dict(model=model, v0=0.7, threads=threads)
+        if quick:
+            flags.update(n=1500, width=50.0, height=30.0, t_max=150.0)
+        cfg = build_config(None, **flags)
+        bed, _, _ = _bed(cfg, cache, cfg.run.threads, quiet=as_json)
+        out = Path(out)
+        path = out / "impact.h5"
+        with _progress("impact", not as_json) as prog:
+            task = prog.add_task("impact", total=1.0)
+            res = run_impact(cfg, out=path, bed=bed, progress=lambda f: prog.update(task, completed=f))
+        fig = plot_depth([res], labels=[f"v0 = 0.7 d/τc, model {model}"])
+        fig.axes[0].set_title("intruder depth")
+        written = save(fig, out / "depth", ("png", "pdf"))
+        run = load_run(path)
+        # the snapshot nearest the deepest point shows the force network under the intruder
+        k = int(abs(run.snapshot_times - res.summary["t_max"]).argmin())
+        snap = run.snapshot(k)
+        fig = plot_grains(snap.pos, snap.radius, snap.kind, snap.force, width=snap.width)
+        fig.axes[0].set_title(f"force magnitude at t = {snap.t:.0f} τc")
+        written += save(fig, out / "forces", ("png", "pdf"))
+        s = {k: res.summary[k] for k in ("z_stop", "t_stop", "z_max", "z_final", "steps",
+                                         "particles", "wall_s", "particle_steps_per_s")}
+        s.update({"out": str(out), "run_file": str(path), "plots": [str(p) for p in written],
+                  "surface_height": bed.stats["surface_height"],
+                  "packing_fraction": bed.stats["packing_fraction"]})
+        emit(s, as_json, "demo")
+        if not as_json:
+            console.print(f"[bold]demo written to {out.resolve()}[/bold]")

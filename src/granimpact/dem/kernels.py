@@ -74,8 +74,9 @@ def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev
 
 @nb.njit(parallel=True, cache=True)
 def kick_drift(pos, vel, omega, theta, inv_mass, inv_inertia, kind, force, torque, gravity,
-               drag, dt, width, pos_at_build, is_big, thr2):
-    """Half kick and drift; returns how many small bodies moved more than sqrt(thr2)."""
+               drag, dt, width, pos_at_build, is_big, thr2, thr2_big):
+    """Half kick and drift; returns how many bodies moved further than their rebuild limit
+    since the last neighbour build (sqrt(thr2), or sqrt(thr2_big) for large bodies)."""
     n = pos.shape[0]
     half_dt = 0.5 * dt
     moved = 0
@@ -97,11 +98,11 @@ def kick_drift(pos, vel, omega, theta, inv_mass, inv_inertia, kind, force, torqu
         pos[i, 0] = x
         pos[i, 1] += vy * dt
         theta[i] += w * dt
-        if not is_big[i]:
-            ddx = min_image(x - pos_at_build[i, 0], width)
-            ddy = pos[i, 1] - pos_at_build[i, 1]
-            if ddx * ddx + ddy * ddy > thr2:
-                moved += 1
+        ddx = min_image(x - pos_at_build[i, 0], width)
+        ddy = pos[i, 1] - pos_at_build[i, 1]
+        lim = thr2_big if is_big[i] else thr2
+        if ddx * ddx + ddy * ddy > lim:
+            moved += 1
     return moved
 
 

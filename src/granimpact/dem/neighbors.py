@@ -29,8 +29,8 @@ def min_image(dx, width):
 @nb.njit(cache=True)
 def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cell_items,
               ncx, ncy, xoffs, skin, skin_big, out, o):
-    """Count (out is None-like: len 0) or write the partners j > i of body i; returns the count."""
-    write = out.shape[0] > 0
+    """Count the partners j > i of body i and write the first len(out) - o of them into out."""
+    cap = out.shape[0] - o
     c = 0
     xi = pos[i, 0]
     yi = pos[i, 1]
@@ -45,7 +45,7 @@ def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, ce
             dy = yi - pos[m, 1]
             cut = ri + radius[m] + skin_big
             if dx * dx + dy * dy < cut * cut:
-                if write:
+                if c < cap:
                     out[o + c] = m
                 c += 1
         return c
@@ -69,7 +69,7 @@ def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, ce
                 dy = yi - pos[m, 1]
                 cut = ri + radius[m] + skin
                 if dx * dx + dy * dy < cut * cut:
-                    if write:
+                    if c < cap:
                         out[o + c] = m
                     c += 1
     for b in bigs:
@@ -79,10 +79,13 @@ def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, ce
         dy = yi - pos[b, 1]
         cut = ri + radius[b] + skin_big
         if dx * dx + dy * dy < cut * cut:
-            if write:
+            if c < cap:
                 out[o + c] = b
             c += 1
     return c
+
+
+ROW_BUFFER = 24  # partners kept per row in the single-pass build; longer rows use a second pass
 
 
 @nb.njit(parallel=True, cache=True)
@@ -90,17 +93,29 @@ def _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cel
                 ncx, ncy, xoffs, skin, skin_big):
     n = pos.shape[0]
     counts = np.zeros(n, np.int64)
+    buf = np.empty((n, ROW_BUFFER), np.int32)
     dummy = np.zeros(0, np.int32)
     for i in nb.prange(n):
-        counts[i] = _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
-                              cell_items, ncx, ncy, xoffs, skin, skin_big, dummy, 0)
+        if is_big[i]:
+            counts[i] = _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of,
+                                  cell_start, cell_items, ncx, ncy, xoffs, skin, skin_big,
+                                  dummy, 0)
+        else:
+            counts[i] = _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of,
+                                  cell_start, cell_items, ncx, ncy, xoffs, skin, skin_big,
+                                  buf[i], 0)
     start = np.zeros(n + 1, np.int64)
     for i in range(n):
         start[i + 1] = start[i] + counts[i]
     pj = np.empty(start[n], np.int32)
     for i in nb.prange(n):
         o = start[i]
-        c = _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
+        c = counts[i]
+        if c <= ROW_BUFFER and not is_big[i]:
+            for a in range(c):
+                pj[o + a] = buf[i, a]
+        else:  # long row: scan again straight into place
+            _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
                       cell_items, ncx, ncy, xoffs, skin, skin_big, pj, o)
         # insertion sort of the row: partner order fixes the summation order
         for a in range(o + 1, o + c):

@@ -88,15 +88,7 @@ class Simulation:
     def _needs_rebuild(self, moved: int) -> bool:
         if self.rebuild_every:
             return self.steps % self.rebuild_every == 0
-        if moved:
-            return True
-        if self.big.size:
-            s = self.state
-            d = s.pos[self.big] - self.clist.pos_at_build[self.big]
-            d[:, 0] -= s.width * np.round(d[:, 0] / s.width)
-            lim = self.search.skin_big - 0.5 * self.search.skin
-            return bool(np.any(np.einsum("ij,ij->i", d, d) > lim * lim))
-        return False
+        return moved > 0
 
     # -- stepping -----------------------------------------------------------------------
     def run(self, nsteps: int, every: int = 0, callback=None) -> None:
@@ -104,12 +96,15 @@ class Simulation:
         ``callback(self)`` with the elastic energy of that step available in ``self.epair``.
         The callback may return True to stop early."""
         s = self.state
+        # A pair is missed only if its two bodies together moved more than its skin: small
+        # bodies may move skin/2 each, a large body skin_big - skin/2.
         thr2 = (0.5 * self.search.skin) ** 2
+        thr2_big = (self.search.skin_big - 0.5 * self.search.skin) ** 2
         for _ in range(int(nsteps)):
             moved = kernels.kick_drift(s.pos, s.vel, s.omega, s.theta, self.inv_mass,
                                        self.inv_inertia, s.kind, s.force, s.torque,
                                        self.gravity, self.drag, self.dt, s.width,
-                                       self.clist.pos_at_build, self.is_big, thr2)
+                                       self.clist.pos_at_build, self.is_big, thr2, thr2_big)
             self.steps += 1
             s.time += self.dt
             if self._needs_rebuild(moved):
