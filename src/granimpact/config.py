@@ -15,7 +15,7 @@ import tomllib
 from pathlib import Path
 from typing import Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .errors import InputError
 from .units import K_LINEAR
@@ -169,11 +169,12 @@ class RunConfig(_Strict):
     )
     threads: int = Field(0, ge=0, description="numba threads; 0 = all cores")
 
-    @model_validator(mode="after")
-    def _dt(self):
-        if self.dt > 0.1:
-            raise ValueError(f"dt = {self.dt} tau_c is above the stability limit tau_c/10 = 0.1")
-        return self
+    @field_validator("dt")
+    @classmethod
+    def _dt(cls, v):
+        if v > 0.1:
+            raise ValueError(f"{v} tau_c is above the stability limit tau_c/10 = 0.1 (allowed: 0 < dt <= 0.1)")
+        return v
 
 
 class ImpactConfig(_Strict):

@@ -14,6 +14,7 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
+    rich_markup_mode=None,  # units such as [d/tau_c] are literal text, not markup
 )
 
 from . import analyze, dem, poncelet, shape, sweep  # noqa: E402

@@ -1,0 +1,695 @@
+"""Intruder force fluctuations: F_slow, eta = F/F_slow, autocorrelation, tau_d, PDF of eta.
+
+The seed paper (section "A grain-scale force picture") normalises the force on the intruder by
+its slow part, ``eta(t) = F(t) / F_slow(t)`` with F_slow "a low-order polynomial fit to F(t)",
+and reports, pooled over ~20 runs, an autocorrelation of eta that decays in tau_d ~ 1 ms and a
+PDF ``P(eta) ~ exp(-eta)``.
+
+Definitions used here (see also ``docs/analysis.md``):
+
+F_slow
+    ``slow='poly'`` (default): least-squares polynomial of degree ``order`` (default 3) in t over
+    the analysed window. ``slow='savgol'``: Savitzky-Golay smoothing of degree ``order`` over a
+    window of ``window`` time units. Smoothing leaves the slowest fluctuations in F_slow, a
+    fraction of order ``2.25 * (2 tau_int) / window`` (quadratic filter) of the variance of eta,
+    which shortens tau_d: use ``window`` of hundreds of tau_d (measured: 40 tau_d -> -30 %,
+    400 tau_d -> -3.5 %, 1600 tau_d -> -0.2 %). Only samples with ``F_slow > min_slow_fraction * max(F_slow)``
+    are used (near first contact and near the stop F_slow -> 0 and eta is meaningless); of
+    those, the longest contiguous stretch is kept.
+Autocorrelation
+    ``x = eta - <eta>_run`` (each run's own mean removed).
+    ``A(k) = [sum_runs sum_i x_i x_{i+k}] / [sum_runs (n_run - k)]``, pooled over runs, and
+    ``acf(k) = A(k)/A(0)``; lags in the signal's time unit (tau_c for DEM runs). Samples must be
+    uniform in time: a run whose spacing varies by more than 1e-6 relative is linearly
+    resampled on a uniform grid of its median spacing. All runs must share one spacing.
+tau_d (``tau_method``)
+    ``'efold'`` (default): first crossing of acf = 1/e, linearly interpolated between lags.
+    ``'fit'``: weighted least-squares fit of ``ln acf = ln A - lag/tau`` (weights acf^2) over
+    lags 1 ... the first crossing of ``fit_floor`` (default 0.1). ``'integral'``: trapezoid
+    integral of acf from 0 to its first zero or to 6 tau_efold, whichever comes first (for an
+    exponential this is tau (1 - e^-6) = 0.9975 tau). All three equal tau for an exactly
+    exponential acf; all three are always reported.
+PDF of eta
+    Histogram of all pooled eta samples (``bins`` bins from min(eta) to the 99.9 % quantile),
+    normalised by the *total* number of samples (so it integrates to the fraction inside the
+    range). The exponential tail ``P ~ exp(-(eta - eta_min)/eta0)`` above ``tail_min``
+    (default 1) is fitted by maximum likelihood, ``eta0 = <eta - tail_min | eta > tail_min>``
+    (exact for an exponential tail, whatever tail_min), with standard error
+    ``eta0 / sqrt(n_eff)``, where ``n_eff = n_tail / max(1, 2 tau_int/dt)`` corrects
+    approximately for correlated samples. A least-squares slope of ln P over the tail bins with
+    at least 5 counts is reported too (``tail_rate_lsq``). The paper's law is rate 1/eta0 = 1.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+# ---------------------------------------------------------------------------------------------
+# small shared helpers (also used by spacetime.py and network.py)
+# ---------------------------------------------------------------------------------------------
+
+
+def _load_run(run):
+    """``run`` itself if it looks like a loaded run, else ``granimpact.dem.runfile.load_run(run)``."""
+    if hasattr(run, "series") or hasattr(run, "snapshot"):
+        return run
+    if not Path(run).exists():
+        raise InputError(f"run: file not found: {run}")
+    try:
+        from ..dem.runfile import load_run
+    except ImportError as exc:  # the analysis layer works without the DEM engine
+        raise InputError(
+            f"run: cannot read DEM run file {run}: granimpact.dem.runfile is not available "
+            f"({exc}); pass plain arrays instead"
+        ) from None
+    try:
+        return load_run(run)
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(f"run: cannot read {run}: {exc}") from None
+
+
+def _as_1d(name: str, x, min_len: int = 1) -> np.ndarray:
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: must be a 1-D array of numbers") from None
+    if arr.ndim != 1:
+        raise InputError(f"{name}: must be 1-D, got shape {arr.shape}")
+    if arr.size < min_len:
+        raise InputError(f"{name}: needs at least {min_len} values, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name}: contains NaN or infinite values")
+    return arr
+
+
+def _check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: must be a number, got {value!r}") from None
+    ok = math.isfinite(v)
+    if lo is not None:
+        ok = ok and (v > lo if lo_open else v >= lo)
+    if hi is not None:
+        ok = ok and (v < hi if hi_open else v <= hi)
+    if not ok:
+        lb, rb = ("(" if lo_open else "["), (")" if hi_open else "]")
+        lo_s = "-inf" if lo is None else f"{lo:g}"
+        hi_s = "inf" if hi is None else f"{hi:g}"
+        raise InputError(f"{name}: must be in {lb}{lo_s}, {hi_s}{rb}, got {value!r}")
+    return v
+
+
+def _check_choice(name: str, value, choices):
+    if value not in choices:
+        raise InputError(f"{name}: must be one of {list(choices)}, got {value!r}")
+    return value
+
+
+def _linear_fit(x, y, w=None):
+    """Weighted least squares ``y = a + b x``; returns (a, b, se_a, se_b).
+
+    ``w`` are relative weights (1/sigma^2 up to a common factor); the residual scale is
+    estimated from the scatter, so the standard errors are the usual OLS/WLS ones.
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    n = x.size
+    if n < 3:
+        raise InputError(f"fit: needs at least 3 points, got {n}")
+    w = np.ones(n) if w is None else np.asarray(w, float)
+    W = w.sum()
+    xm = (w * x).sum() / W
+    ym = (w * y).sum() / W
+    sxx = (w * (x - xm) ** 2).sum()
+    if not sxx > 0:
+        raise InputError("fit: all abscissae are equal")
+    b = (w * (x - xm) * (y - ym)).sum() / sxx
+    a = ym - b * xm
+    s2 = (w * (y - a - b * x) ** 2).sum() / (n - 2)
+    return float(a), float(b), math.sqrt(s2 * (1.0 / W + xm**2 / sxx)), math.sqrt(s2 / sxx)
+
+
+def _axes(ax, n: int, figsize=None):
+    """(figure, list of n Axes); creates the figure when ``ax`` is None."""
+    if ax is None:
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=figsize or (4.2 * n, 3.4), layout="constrained")
+        return fig, list(fig.subplots(1, n, squeeze=False)[0])
+    axes = list(np.atleast_1d(np.asarray(ax, dtype=object)).ravel())
+    if len(axes) != n:
+        raise InputError(f"ax: expected {n} Axes, got {len(axes)}")
+    return axes[0].figure, axes
+
+
+class _Computed:
+    """Mixin: properties raise a clear error before compute()."""
+
+    _done = False
+
+    def _need(self):
+        if not self._done:
+            raise RuntimeError(f"{type(self).__name__}: call compute(...) first")
+
+
+# ---------------------------------------------------------------------------------------------
+# building blocks on plain arrays
+# ---------------------------------------------------------------------------------------------
+
+SLOW_METHODS = ("poly", "savgol")
+TAU_METHODS = ("efold", "fit", "integral")
+#: The 'integral' decay time integrates the acf up to its first zero or this many tau_efold.
+INTEGRAL_WINDOW = 6.0
+COMPONENTS = ("fy", "fx", "magnitude")
+
+
+def uniform_signal(t, F):
+    """Return (t, F, dt) on a uniform grid (linear resampling at the median spacing if needed)."""
+    t = _as_1d("t", t, 3)
+    F = _as_1d("F", F, 3)
+    if t.size != F.size:
+        raise InputError(f"F: length {F.size} differs from t length {t.size}")
+    dts = np.diff(t)
+    if not np.all(dts > 0):
+        raise InputError("t: must be strictly increasing")
+    dt = float(np.median(dts))
+    if np.max(np.abs(dts - dt)) > 1e-6 * dt:
+        n = int(math.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+        tu = t[0] + dt * np.arange(n)
+        return tu, np.interp(tu, t, F), dt
+    return t, F, dt
+
+
+def slow_force(t, F, slow: str = "poly", order: int = 3, window: float | None = None):
+    """F_slow(t): polynomial fit of degree ``order`` or Savitzky-Golay smoothing over ``window``."""
+    _check_choice("slow", slow, SLOW_METHODS)
+    order = int(_check_range("order", order, 0, 12))
+    t = np.asarray(t, float)
+    F = np.asarray(F, float)
+    if slow == "poly":
+        if t.size <= order + 1:
+            raise InputError(f"F: polynomial of order {order} needs more than {order + 1} samples")
+        return np.polynomial.Polynomial.fit(t, F, order)(t)
+    if window is None:
+        raise InputError("window: savgol smoothing needs a window (time units), got None")
+    dt = float(np.median(np.diff(t)))
+    nwin = int(round(_check_range("window", window, 0, lo_open=True) / dt)) | 1  # odd
+    if nwin <= order or nwin > t.size:
+        raise InputError(
+            f"window: must span more than order+1={order + 1} samples and at most the signal "
+            f"({t.size} samples of {dt:g}), got {window}"
+        )
+    return _savgol(F, nwin, order)
+
+
+def _savgol(F, nwin: int, order: int):
+    """Savitzky-Golay smoothing, equal to ``scipy.signal.savgol_filter(F, nwin, order,
+    mode='interp')`` but with an FFT convolution (fast for windows of thousands of samples)."""
+    from scipy.signal import oaconvolve, savgol_coeffs
+
+    y = oaconvolve(F, savgol_coeffs(nwin, order), mode="same")
+    half = nwin // 2
+    x = np.arange(nwin, dtype=float)
+    for sl, out in ((slice(0, nwin), slice(0, half)), (slice(F.size - nwin, F.size), slice(F.size - half, F.size))):
+        p = np.polynomial.Polynomial.fit(x, F[sl], order)
+        y[out] = p(x[:half] if out.start == 0 else x[nwin - half:])
+    return y
+
+
+def _longest_true_run(mask: np.ndarray) -> slice:
+    if not mask.any():
+        return slice(0, 0)
+    m = np.concatenate(([False], mask, [False]))
+    d = np.diff(m.astype(np.int8))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    k = int(np.argmax(ends - starts))
+    return slice(int(starts[k]), int(ends[k]))
+
+
+def lagged_sums(x, max_lag: int):
+    """(S, n): ``S[k] = sum_i x_i x_{i+k}`` and ``n[k] = len(x) - k`` for k = 0..max_lag (FFT)."""
+    x = np.asarray(x, float)
+    n = x.size
+    nfft = 1 << int(math.ceil(math.log2(max(2 * n, 2))))
+    X = np.fft.rfft(x, nfft)
+    full = np.fft.irfft(X * np.conj(X), nfft)[: min(n, max_lag + 1)]
+    S = np.zeros(max_lag + 1)
+    S[: full.size] = full
+    counts = np.clip(n - np.arange(max_lag + 1), 0, None).astype(float)
+    return S, counts
+
+
+def autocorrelation(signals, max_lag: int):
+    """Pooled autocorrelation of several mean-removed sequences (see the module docstring)."""
+    max_lag = int(max_lag)
+    S = np.zeros(max_lag + 1)
+    N = np.zeros(max_lag + 1)
+    for x in signals:
+        x = np.asarray(x, float)
+        s, c = lagged_sums(x - x.mean(), max_lag)
+        S += s
+        N += c
+    with np.errstate(invalid="ignore", divide="ignore"):
+        A = np.where(N > 0, S / N, np.nan)
+    return A / A[0]
+
+
+def decay_time(lags, acf, method: str = "efold", fit_floor: float = 0.1):
+    """Decay time of an autocorrelation (definitions in the module docstring). NaN if undefined."""
+    _check_choice("tau_method", method, TAU_METHODS)
+    lags = np.asarray(lags, float)
+    acf = np.asarray(acf, float)
+    good = np.isfinite(acf)
+    if method == "efold":
+        below = np.flatnonzero(good & (acf < 1.0 / math.e))
+        if below.size == 0 or below[0] == 0:
+            return math.nan
+        k = below[0]
+        a0, a1 = acf[k - 1], acf[k]
+        return float(lags[k - 1] + (a0 - 1.0 / math.e) / (a0 - a1) * (lags[k] - lags[k - 1]))
+    if method == "integral":
+        t_e = decay_time(lags, acf, "efold")
+        if not math.isfinite(t_e):
+            return math.nan
+        t_cut = INTEGRAL_WINDOW * t_e
+        neg = np.flatnonzero(good & (acf <= 0))
+        if neg.size and lags[neg[0]] <= t_cut:  # stop at the first zero crossing
+            k = neg[0]
+            a0, a1 = acf[k - 1], acf[k]
+            t0 = lags[k - 1] + a0 / (a0 - a1) * (lags[k] - lags[k - 1])
+            return float(np.trapezoid(acf[:k], lags[:k]) + 0.5 * a0 * (t0 - lags[k - 1]))
+        if lags[good][-1] < t_cut:
+            return math.nan  # acf not known out to the window
+        sel = good & (lags <= t_cut)
+        x = np.append(lags[sel], t_cut)
+        y = np.append(acf[sel], np.interp(t_cut, lags[good], acf[good]))
+        return float(np.trapezoid(y, x))
+    # fit
+    below = np.flatnonzero(good & (acf < fit_floor))
+    if below.size == 0:
+        return math.nan
+    kmax = below[0]
+    sel = slice(1, kmax)
+    if kmax - 1 < 3:
+        return math.nan
+    # ln acf = ln A - lag/tau, weights acf^2 (constant absolute noise on acf)
+    _, b, _, _ = _linear_fit(lags[sel], np.log(acf[sel]), w=acf[sel] ** 2)
+    return float(-1.0 / b) if b < 0 else math.nan
+
+
+def exponential_tail(eta, tail_min: float = 1.0):
+    """Maximum-likelihood exponential tail above ``tail_min``: (eta0, n_tail)."""
+    eta = np.asarray(eta, float)
+    tail = eta[eta > tail_min] - tail_min
+    if tail.size < 10:
+        raise InputError(f"tail_min: fewer than 10 samples above {tail_min}; lower it")
+    return float(tail.mean()), int(tail.size)
+
+
+def force_signal(run, component: str = "fy", until_stop: bool = True):
+    """(t, F) of the contact force on the intruder from a run (path or loaded run).
+
+    ``component``: 'fy' (default; vertical, positive = grains push the intruder up, i.e. the
+    drag while it descends), 'fx', or 'magnitude'. Only t >= 0 (after first contact) is kept,
+    and with ``until_stop`` only up to the first sample where the intruder stops descending
+    (vz <= 0, z positive downward). Units: t in tau_c, F in m d / tau_c^2.
+    """
+    _check_choice("component", component, COMPONENTS)
+    run = _load_run(run)
+    s = run.series
+    t = np.asarray(s["t"], float)
+    if component == "magnitude":
+        F = np.hypot(np.asarray(s["fx"], float), np.asarray(s["fy"], float))
+    else:
+        F = np.asarray(s[component], float)
+    keep = t >= 0
+    t, F = t[keep], F[keep]
+    if until_stop and "vz" in s:
+        vz = np.asarray(s["vz"], float)[keep]
+        stop = np.flatnonzero(vz <= 0)
+        if stop.size and stop[0] > 0:
+            t, F = t[: stop[0]], F[: stop[0]]
+    return t, F
+
+
+def read_signal(path, component: str = "fy", until_stop: bool = True):
+    """(t, F) from a file: ``.csv`` (columns t and F, or t and fy, else the first two columns),
+    ``.npz`` (arrays ``t`` and ``F``), otherwise a DEM run file via :func:`force_signal`."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"runs: file not found: {path}")
+    if p.suffix.lower() == ".csv":
+        import pandas as pd
+
+        try:
+            df = pd.read_csv(p)
+        except Exception as exc:  # pandas raises many types
+            raise InputError(f"runs: cannot read CSV {path}: {exc}") from None
+        cols = [c.strip() for c in df.columns]
+        df.columns = cols
+        fcol = next((c for c in ("F", "force", component) if c in cols), None)
+        if "t" in cols and fcol:
+            return df["t"].to_numpy(float), df[fcol].to_numpy(float)
+        if df.shape[1] < 2:
+            raise InputError(f"runs: CSV {path} needs columns t,F")
+        return df.iloc[:, 0].to_numpy(float), df.iloc[:, 1].to_numpy(float)
+    if p.suffix.lower() == ".npz":
+        with np.load(p) as z:
+            if "t" not in z or "F" not in z:
+                raise InputError(f"runs: NPZ {path} needs arrays 't' and 'F', has {list(z)}")
+            return z["t"].astype(float), z["F"].astype(float)
+    return force_signal(p, component=component, until_stop=until_stop)
+
+
+# ---------------------------------------------------------------------------------------------
+# the analysis
+# ---------------------------------------------------------------------------------------------
+
+
+class ForceFluctuations(_Computed):
+    """Fluctuations eta = F/F_slow of the force on the intruder, pooled over runs (freud-like).
+
+    >>> ff = ForceFluctuations(order=3)
+    >>> for t, F in signals:                       # doctest: +SKIP
+    ...     ff.compute(t, F, reset=False)
+    >>> ff.tau_d, ff.tail_rate                     # doctest: +SKIP
+
+    Parameters
+    ----------
+    slow, order, window : F_slow method ('poly' | 'savgol'), degree, savgol window (time units).
+    min_slow_fraction : keep samples with F_slow > this fraction of max(F_slow), in [0, 1).
+    max_lag : largest lag (time units) of the autocorrelation; default half the first run.
+    tau_method : 'efold' (default) | 'fit' | 'integral' for :attr:`tau_d`.
+    fit_floor : lower acf limit of the 'fit' window, in (0, 1).
+    bins : number of PDF bins; tail_min : lower edge of the exponential tail fit.
+    t_range : optional (t_min, t_max) window applied to every signal before anything else.
+    """
+
+    def __init__(
+        self,
+        slow: str = "poly",
+        order: int = 3,
+        window: float | None = None,
+        min_slow_fraction: float = 0.1,
+        max_lag: float | None = None,
+        tau_method: str = "efold",
+        fit_floor: float = 0.1,
+        bins: int = 60,
+        tail_min: float = 1.0,
+        t_range: tuple[float, float] | None = None,
+    ):
+        self._slow = _check_choice("slow", slow, SLOW_METHODS)
+        self._order = int(_check_range("order", order, 0, 12))
+        self._window = None if window is None else _check_range("window", window, 0, lo_open=True)
+        self._min_frac = _check_range("min_slow_fraction", min_slow_fraction, 0, 1, hi_open=True)
+        self._max_lag = None if max_lag is None else _check_range("max_lag", max_lag, 0, lo_open=True)
+        self._tau_method = _check_choice("tau_method", tau_method, TAU_METHODS)
+        self._fit_floor = _check_range("fit_floor", fit_floor, 0, 1, lo_open=True, hi_open=True)
+        self._bins = int(_check_range("bins", bins, 3, 10000))
+        self._tail_min = _check_range("tail_min", tail_min)
+        if t_range is not None:
+            t_range = (float(t_range[0]), float(t_range[1]))
+            if not t_range[1] > t_range[0]:
+                raise InputError(f"t_range: needs t_min < t_max, got {t_range}")
+        self._t_range = t_range
+        self.reset()
+
+    # -- accumulation --------------------------------------------------------------------------
+    def reset(self):
+        self._runs = []  # (t, F, F_slow, valid slice)
+        self._S = None
+        self._N = None
+        self._dt = None
+        self._nlag = None
+        self._done = False
+        self._cache = {}
+        return self
+
+    def compute(self, t, F, reset: bool = True):
+        """Add one force signal (t, F); returns self. ``reset=False`` pools with earlier ones."""
+        if reset:
+            self.reset()
+        t, F, dt = uniform_signal(t, F)
+        if self._t_range is not None:
+            keep = (t >= self._t_range[0]) & (t <= self._t_range[1])
+            t, F = t[keep], F[keep]
+        if self._dt is not None and abs(dt - self._dt) > 1e-6 * self._dt:
+            raise InputError(f"t: sample spacing {dt:g} differs from earlier runs ({self._dt:g})")
+        Fs = slow_force(t, F, self._slow, self._order, self._window)
+        mask = Fs > self._min_frac * np.max(Fs)
+        seg = _longest_true_run(mask & (Fs > 0))
+        n = seg.stop - seg.start
+        if n < 20:
+            raise InputError(
+                f"F: only {n} samples with F_slow > {self._min_frac} max(F_slow) > 0; need >= 20 "
+                "(is F the upward drag, positive while the intruder descends?)"
+            )
+        eta = F[seg] / Fs[seg]
+        if self._nlag is None:
+            self._dt = dt
+            lag = self._max_lag if self._max_lag is not None else 0.5 * n * dt
+            self._nlag = max(2, int(round(lag / dt)))
+            self._S = np.zeros(self._nlag + 1)
+            self._N = np.zeros(self._nlag + 1)
+        s, c = lagged_sums(eta - eta.mean(), self._nlag)
+        self._S += s
+        self._N += c
+        self._runs.append((t, F, Fs, seg, eta))
+        self._cache = {}
+        self._done = True
+        return self
+
+    def compute_runs(self, runs, component: str = "fy", until_stop: bool = True, reset=True):
+        """Pool several runs (paths, loaded runs, or (t, F) pairs); returns self."""
+        if reset:
+            self.reset()
+        runs = list(runs)
+        if not runs:
+            raise InputError("runs: need at least one run")
+        for r in runs:
+            if isinstance(r, (tuple, list)) and len(r) == 2:
+                t, F = r
+            elif isinstance(r, (str, Path)):
+                t, F = read_signal(r, component, until_stop)
+            else:
+                t, F = force_signal(r, component, until_stop)
+            self.compute(t, F, reset=False)
+        return self
+
+    # -- results -------------------------------------------------------------------------------
+    @property
+    def n_runs(self) -> int:
+        self._need()
+        return len(self._runs)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of pooled eta samples."""
+        self._need()
+        return int(sum(r[4].size for r in self._runs))
+
+    @property
+    def dt(self) -> float:
+        self._need()
+        return self._dt
+
+    @property
+    def t(self) -> list:
+        """Per run: the times of the analysed samples."""
+        self._need()
+        return [r[0][r[3]] for r in self._runs]
+
+    @property
+    def force(self) -> list:
+        self._need()
+        return [r[1][r[3]] for r in self._runs]
+
+    @property
+    def f_slow(self) -> list:
+        self._need()
+        return [r[2][r[3]] for r in self._runs]
+
+    @property
+    def eta(self) -> list:
+        """Per run: eta = F/F_slow on the analysed samples."""
+        self._need()
+        return [r[4] for r in self._runs]
+
+    @property
+    def eta_pooled(self) -> np.ndarray:
+        self._need()
+        if "pool" not in self._cache:
+            self._cache["pool"] = np.concatenate(self.eta)
+        return self._cache["pool"]
+
+    @property
+    def lags(self) -> np.ndarray:
+        self._need()
+        return self._dt * np.arange(self._nlag + 1)
+
+    @property
+    def acf(self) -> np.ndarray:
+        """Pooled autocorrelation of eta at :attr:`lags` (NaN where no pair exists)."""
+        self._need()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            A = np.where(self._N > 0, self._S / np.where(self._N > 0, self._N, 1), np.nan)
+        return A / A[0]
+
+    @property
+    def tau_efold(self) -> float:
+        return decay_time(self.lags, self.acf, "efold")
+
+    @property
+    def tau_fit(self) -> float:
+        return decay_time(self.lags, self.acf, "fit", self._fit_floor)
+
+    @property
+    def tau_integral(self) -> float:
+        return decay_time(self.lags, self.acf, "integral")
+
+    @property
+    def tau_d(self) -> float:
+        """Decay time by ``tau_method`` (time units of the input)."""
+        return decay_time(self.lags, self.acf, self._tau_method, self._fit_floor)
+
+    @property
+    def tau_method(self) -> str:
+        return self._tau_method
+
+    def _pdf(self):
+        if "pdf" not in self._cache:
+            eta = self.eta_pooled
+            lo, hi = float(eta.min()), float(np.quantile(eta, 0.999))
+            edges = np.linspace(lo, hi, self._bins + 1)
+            counts, _ = np.histogram(eta, edges)
+            dens = counts / (eta.size * np.diff(edges))
+            self._cache["pdf"] = (edges, counts, dens)
+        return self._cache["pdf"]
+
+    @property
+    def pdf_edges(self) -> np.ndarray:
+        return self._pdf()[0]
+
+    @property
+    def pdf_centers(self) -> np.ndarray:
+        e = self._pdf()[0]
+        return 0.5 * (e[1:] + e[:-1])
+
+    @property
+    def pdf_counts(self) -> np.ndarray:
+        return self._pdf()[1]
+
+    @property
+    def pdf(self) -> np.ndarray:
+        """Probability density of eta in each bin (normalised by all samples)."""
+        return self._pdf()[2]
+
+    @property
+    def tail_min(self) -> float:
+        return self._tail_min
+
+    @property
+    def tail_scale(self) -> float:
+        """eta0 of P ~ exp(-eta/eta0) above tail_min (maximum likelihood)."""
+        self._need()
+        return exponential_tail(self.eta_pooled, self._tail_min)[0]
+
+    @property
+    def tail_scale_err(self) -> float:
+        """Approximate standard error of :attr:`tail_scale` (correlation-corrected n_eff)."""
+        eta0, n = exponential_tail(self.eta_pooled, self._tail_min)
+        tau_int = self.tau_integral
+        corr = 1.0 if not math.isfinite(tau_int) else max(1.0, 2.0 * tau_int / self._dt)
+        return eta0 / math.sqrt(n / corr)
+
+    @property
+    def tail_rate(self) -> float:
+        """1/eta0: the paper's P(eta) ~ exp(-eta) is rate 1."""
+        return 1.0 / self.tail_scale
+
+    @property
+    def tail_rate_lsq(self) -> float:
+        """Least-squares slope -d ln P/d eta over tail bins (center >= tail_min, >= 5 counts)."""
+        c, n, p = self.pdf_centers, self.pdf_counts, self.pdf
+        sel = (c >= self._tail_min) & (n >= 5)
+        if sel.sum() < 3:
+            return math.nan
+        _, b, _, _ = _linear_fit(c[sel], np.log(p[sel]), w=n[sel])
+        return -b
+
+    @property
+    def eta_mean(self) -> float:
+        return float(self.eta_pooled.mean())
+
+    @property
+    def eta_std(self) -> float:
+        return float(self.eta_pooled.std())
+
+    def summary(self) -> dict:
+        """The scalar results as a dict (the CLI's --json keys)."""
+        return {
+            "n_runs": self.n_runs,
+            "n_samples": self.n_samples,
+            "dt": self.dt,
+            "slow": self._slow,
+            "order": self._order,
+            "eta_mean": self.eta_mean,
+            "eta_std": self.eta_std,
+            "tau_d": self.tau_d,
+            "tau_method": self._tau_method,
+            "tau_efold": self.tau_efold,
+            "tau_fit": self.tau_fit,
+            "tau_integral": self.tau_integral,
+            "tail_min": self._tail_min,
+            "tail_scale": self.tail_scale,
+            "tail_scale_err": self.tail_scale_err,
+            "tail_rate": self.tail_rate,
+            "tail_rate_lsq": self.tail_rate_lsq,
+        }
+
+    def plot(self, ax=None):
+        """Three panels: eta(t) of the first run, the pooled autocorrelation, the PDF (semi-log).
+
+        ``ax``: None (new figure) or a sequence of 3 Axes. Returns the Figure.
+        """
+        self._need()
+        fig, (a1, a2, a3) = _axes(ax, 3)
+        a1.plot(self.t[0], self.eta[0], lw=0.6)
+        a1.axhline(1.0, color="k", lw=0.8)
+        a1.set_xlabel("t")
+        a1.set_ylabel(r"$\eta = F/F_{slow}$")
+        lags, acf, tau = self.lags, self.acf, self.tau_d
+        a2.plot(lags, acf, label="pooled")
+        if math.isfinite(tau):
+            a2.plot(lags, np.exp(-lags / tau), "--", label=rf"$e^{{-t/\tau_d}}$, $\tau_d$={tau:.3g}")
+        a2.axhline(1 / math.e, color="grey", lw=0.6)
+        a2.set_xlim(0, min(lags[-1], 6 * tau) if math.isfinite(tau) else lags[-1])
+        a2.set_xlabel("lag")
+        a2.set_ylabel(r"$\langle\delta\eta(t)\delta\eta(t+\tau)\rangle$ (norm.)")
+        a2.legend(fontsize=7)
+        c, p = self.pdf_centers, self.pdf
+        pos = p > 0
+        a3.semilogy(c[pos], p[pos], "o", ms=3, label="pooled")
+        eta0 = self.tail_scale
+        frac = np.mean(self.eta_pooled > self._tail_min)
+        x = np.linspace(self._tail_min, c[-1], 50)
+        a3.semilogy(x, frac / eta0 * np.exp(-(x - self._tail_min) / eta0), "--",
+                    label=rf"$\propto e^{{-\eta/{eta0:.3g}}}$")
+        a3.set_xlabel(r"$\eta$")
+        a3.set_ylabel(r"$P(\eta)$")
+        a3.legend(fontsize=7)
+        return fig
+
+
+def fluctuations(signals, **kwargs) -> ForceFluctuations:
+    """Convenience: ``ForceFluctuations(**kwargs).compute_runs(signals)``.
+
+    ``signals``: a list of (t, F) pairs, run-file paths, CSV/NPZ paths or loaded runs.
+    """
+    return ForceFluctuations(**kwargs).compute_runs(signals)
