@@ -115,13 +115,12 @@ def run_impact(cfg: ImpactConfig, out=None, bed: Bed | None = None, cache_dir=No
 
     rows: list[tuple] = []
     st = {"t_contact": None, "y_ref": None, "rest_since": None, "next_snap": 0.0,
-          "next_ckpt": rc.checkpoint_every, "last_good": None, "done": False}
+          "next_ckpt": 0.0, "last_good": None, "done": False}
 
     def snapshot():
         ct = sim.contacts()
         load, stress = sim.body_loads(ct)
-        t_rel = state.time - (st["t_contact"] if st["t_contact"] is not None else state.time)
-        writer.snapshot(t_rel, sim.steps, state.pos, state.vel, state.omega, load, stress, ct)
+        writer.snapshot(state.time, sim.steps, state.pos, state.vel, state.omega, load, stress, ct)
 
     def record(sim_):
         t = state.time
@@ -153,7 +152,7 @@ def run_impact(cfg: ImpactConfig, out=None, bed: Bed | None = None, cache_dir=No
                     return True
             else:
                 st["rest_since"] = None
-        return t - tc >= rc.t_max
+        return t - tc >= rc.t_max - 0.5 * rc.dt
 
     wall0 = time.perf_counter()
     chunk = max(rc.record_every, int(round(5.0 / rc.dt)) // rc.record_every * rc.record_every)
@@ -188,9 +187,10 @@ def run_impact(cfg: ImpactConfig, out=None, bed: Bed | None = None, cache_dir=No
     series["z"] = y_ref - series["z"]
     summary = _summary(series, sim, wall, cfg, bed, tc, m_i, surface)
     if writer is not None:
-        if writer.n_snap == 0 or True:
-            snapshot()  # the final state
-        writer.close(series, summary, csv=csv)
+        snapshot()  # the final state
+        timing = {k: summary[k] for k in ("wall_s", "particle_steps_per_s", "threads")}
+        writer.close({k: v for k, v in series.items()}, {k: v for k, v in summary.items() if k not in timing},
+                     csv=csv, t_offset=tc if not math.isnan(tc) else 0.0, timing=timing)
         if ckpt_path is not None:
             ckpt_path.unlink(missing_ok=True)
     frame = pd.DataFrame(series)

@@ -3,7 +3,7 @@
 Layout (documented in docs/runfile.md):
 
     /                     attrs: format, version, config (JSON), units (JSON), summary (JSON),
-                                 box (JSON), created (the only timestamp)
+                                 box (JSON), timing (JSON: wall time, speed), created
     /series/<column>      intruder time series, one float64 dataset per column
     /bodies/{radius,mass,kind}   per-body constants (kind: 0 grain, 1 wall, 2 intruder)
     /snapshots/NNNNN      attrs: t (tau_c since first contact), step
@@ -12,7 +12,7 @@ Layout (documented in docs/runfile.md):
     /checkpoint           (only in checkpoint files) full state + contact list
 
 Arrays are chunked and gzip-compressed; dataset timestamps are off so that the same run gives
-the same bytes apart from the ``created`` attribute.
+the same contents apart from the wall-clock attributes ``timing`` and ``created``.
 """
 
 from __future__ import annotations
@@ -73,6 +73,8 @@ class RunWriter:
         self.n_snap = 0
 
     def snapshot(self, t: float, step: int, pos, vel, omega, force, stress, contacts: dict):
+        """Store one snapshot; ``t`` is the simulation time (made relative to first contact by
+        `close`)."""
         g = self.snaps.create_group(f"{self.n_snap:05d}")
         g.attrs["t"] = float(t)
         g.attrs["step"] = int(step)
@@ -84,11 +86,18 @@ class RunWriter:
             _ds(c, k, contacts[k])
         self.n_snap += 1
 
-    def close(self, series: dict, summary: dict, csv: bool = True) -> Path:
+    def close(self, series: dict, summary: dict, csv: bool = True, t_offset: float = 0.0,
+              timing: dict | None = None) -> Path:
+        """Write the series and summary, shift snapshot times by ``-t_offset`` (the time of
+        first contact) and rename the file into place. ``timing`` (wall-clock numbers) goes
+        into its own attribute, beside ``created``, so that reruns differ only there."""
+        for g in self.snaps.values():
+            g.attrs["t"] = float(g.attrs["t"] - t_offset)
         s = self.f.create_group("series")
         for k in SERIES_COLUMNS:
             _ds(s, k, np.asarray(series[k], np.float64))
         self.f.attrs["summary"] = json.dumps(summary, sort_keys=True)
+        self.f.attrs["timing"] = json.dumps(timing or {}, sort_keys=True)
         self.f.attrs["created"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         self.f.close()
         self._ctx.__exit__(None, None, None)
@@ -144,6 +153,7 @@ class Run:
             self.config = json.loads(f.attrs["config"])
             self.units = json.loads(f.attrs["units"])
             self.summary = json.loads(f.attrs["summary"])
+            self.summary.update(json.loads(f.attrs.get("timing", "{}")))
             self.box = json.loads(f.attrs["box"])
             self.series = pd.DataFrame({k: f["series"][k][()] for k in SERIES_COLUMNS})
             self.radius = f["bodies/radius"][()]

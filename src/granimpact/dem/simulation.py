@@ -56,6 +56,7 @@ class Simulation:
         big = max(1.0, 3.0 * float(np.median(grains))) if grains.size else 1.0
         self.search = NeighborSearch(skin, skin_big, big_radius=big)
         self.steps = 0
+        self.t_start = state.time  # time = t_start + steps * dt, free of accumulated round-off
         self.clist = None
         self.refresh()
 
@@ -70,17 +71,18 @@ class Simulation:
         self.clist = self.search.build(s, self.clist if self.clist is not None and
                                        len(self.clist.start) == s.n + 1 else None)
         self.epair = np.zeros(self.clist.n_pairs)
-        self._forces(want_energy=True)
+        # forces of the current state: springs must not advance (no time passes here)
+        self._forces(want_energy=True, spring_dt=0.0)
 
     def _rebuild(self) -> None:
         self.clist = self.search.build(self.state, self.clist)
         self.epair = np.zeros(self.clist.n_pairs)
 
-    def _forces(self, want_energy: bool, half_dt: float = 0.0) -> None:
+    def _forces(self, want_energy: bool, half_dt: float = 0.0, spring_dt: float | None = None) -> None:
         s, c = self.state, self.clist
         kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.inv_mass, s.kind, c.start,
                             c.j, c.spring, c.fpair, self.epair, self.table.params, s.width,
-                            self.dt, want_energy)
+                            self.dt if spring_dt is None else spring_dt, want_energy)
         kernels.sum_kick(s.vel, s.omega, s.radius, self.inv_mass, self.inv_inertia, s.kind,
                          c.start, c.rstart, c.rev, c.fpair, s.force, s.torque, self.gravity,
                          self.drag, half_dt)
@@ -106,7 +108,7 @@ class Simulation:
                                        self.gravity, self.drag, self.dt, s.width,
                                        self.clist.pos_at_build, self.is_big, thr2, thr2_big)
             self.steps += 1
-            s.time += self.dt
+            s.time = self.t_start + self.steps * self.dt
             if self._needs_rebuild(moved):
                 self._rebuild()
             want = bool(every) and self.steps % every == 0
