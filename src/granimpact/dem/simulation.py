@@ -126,7 +126,8 @@ class Simulation:
         if worst > 0.5:
             raise SimulationBlowup(
                 f"overlap of {worst:.2f} diameters (limit 0.5) at t = {s.time:.3f} tau_c: "
-                "the time step is too large for this stiffness and speed")
+                "the contacts are too soft for this impact speed (lower the speed or raise "
+                "contact.stiffness) or the time step is too large")
 
     # -- observables --------------------------------------------------------------------
     def energies(self) -> dict:
