@@ -126,7 +126,7 @@ class ContactTable:
         return out
 
 
-@nb.njit(inline="always", cache=True)
+@nb.njit(inline="always", cache=True, fastmath={"contract"})
 def contact_force(dx, dy, ri, rj, vx, vy, wi, wj, m_eff, sx, sy, dt, prm):
     """Force on body i from one contact, and the updated tangential spring.
 
@@ -140,8 +140,9 @@ def contact_force(dx, dy, ri, rj, vx, vy, wi, wj, m_eff, sx, sy, dt, prm):
     if r2 >= rsum * rsum:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     r = math.sqrt(r2)
-    nx = dx / r
-    ny = dy / r
+    inv_r = 1.0 / r
+    nx = dx * inv_r
+    ny = dy * inv_r
     x = rsum - r
     k = prm[P_K]
     alpha = prm[P_ALPHA]

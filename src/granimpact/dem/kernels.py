@@ -16,23 +16,27 @@ from .contact import WALL, contact_force
 from .neighbors import min_image
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(parallel=True, cache=True, fastmath={"contract"})
 def pair_forces(pos, vel, omega, radius, inv_mass, kind, start, pj, spring, fpair, epair,
                 params, width, dt, want_energy):
     n = pos.shape[0]
     for i in nb.prange(n):
         xi = pos[i, 0]
         yi = pos[i, 1]
+        vxi = vel[i, 0]
+        vyi = vel[i, 1]
+        wi = omega[i]
         ri = radius[i]
+        imi = inv_mass[i]
         ki = kind[i]
         for p in range(start[i], start[i + 1]):
             j = pj[p]
             dx = min_image(xi - pos[j, 0], width)
             dy = yi - pos[j, 1]
-            m_eff = 1.0 / (inv_mass[i] + inv_mass[j])
+            m_eff = 1.0 / (imi + inv_mass[j])
             hit, fx, fy, fn, ft, sx, sy, en = contact_force(
-                dx, dy, ri, radius[j], vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1],
-                omega[i], omega[j], m_eff, spring[p, 0], spring[p, 1], dt, params[ki, kind[j]])
+                dx, dy, ri, radius[j], vxi - vel[j, 0], vyi - vel[j, 1],
+                wi, omega[j], m_eff, spring[p, 0], spring[p, 1], dt, params[ki, kind[j]])
             fpair[p, 0] = fx
             fpair[p, 1] = fy
             fpair[p, 2] = fn
