@@ -29,7 +29,10 @@ from granimpact.dem.impact import place_intruder, run_impact  # noqa: E402
 def bed_config(name: str, model: int) -> ImpactConfig:
     cfg = ImpactConfig()
     if name == "large":
-        cfg = ImpactConfig(bed=BedConfig(n=40000, width=200.0, height=200.0))
+        # the grain count of `granimpact reproduce restitution`, so the cached bed is shared
+        from granimpact.reproduce import grains_for
+
+        cfg = ImpactConfig(bed=BedConfig(n=grains_for(200.0, 200.0), width=200.0, height=200.0))
     return cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
 
 

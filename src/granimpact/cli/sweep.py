@@ -72,7 +72,9 @@ def register(app: typer.Typer) -> None:
     @app.command("reproduce")
     def reproduce_cmd(
         name: str = typer.Argument(..., help="Study: speeds (paper Fig. basic), restitution "
-                                   "(Fig. 200x200_en0.9), friction (Fig. friction)."),
+                                   "(Fig. 200x200_en0.9), friction (Fig. friction), "
+                                   "propagation (Figs. M-prime-scaling, spacetime-plots, "
+                                   "vary-M; alpha = 1.4, front speed and participation)."),
         quick: bool = typer.Option(False, "--quick", help="Reduced version: small bed "
                                    "(40 x 24 d; 60 x 40 d for restitution), t_max 150-200 "
                                    "tau_c, fewer speeds, one repeat."),
@@ -100,9 +102,17 @@ def register(app: typer.Typer) -> None:
         from ..reproduce import reproduce
 
         try:
-            summary = reproduce(name, out, quick=quick, repeats=repeats, vary=vary,
-                                scheduler=scheduler, workers=workers, threads=threads,
-                                cache_dir=cache_dir)
+            if name == "propagation":  # its own runner: front tracking needs dense snapshots
+                from ..reproduce_propagation import run_propagation
+
+                summary = run_propagation(out or Path("reproduce") / f"propagation{'-quick' if quick else ''}",
+                                          quick=quick, seeds=repeats, threads=threads or 1,
+                                          cache_dir=cache_dir)
+                summary.setdefault("failed", 0)
+            else:
+                summary = reproduce(name, out, quick=quick, repeats=repeats, vary=vary,
+                                    scheduler=scheduler, workers=workers, threads=threads,
+                                    cache_dir=cache_dir)
         except KeyboardInterrupt:
             console.print("[yellow]interrupted: finished runs are kept; run the same command "
                           "again to resume")
