@@ -195,8 +195,10 @@ class ImpactConfig(_Strict):
         return self
 
     def bed_key(self) -> str:
-        """Hash of everything the settled bed depends on (its cache key)."""
-        return config_hash({"bed": self.bed.model_dump(), "contact": self.contact.model_dump(),
+        """Hash of everything the settled bed depends on (its cache key); the grain-intruder
+        contact is not among them."""
+        contact = self.contact.model_dump(exclude={"intruder"})
+        return config_hash({"bed": self.bed.model_dump(), "contact": contact,
                             "dt": self.run.dt, "skin": self.run.skin})
 
     def to_toml(self) -> str:
