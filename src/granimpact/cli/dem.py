@@ -215,7 +215,7 @@ def register(app: typer.Typer) -> None:
         from ..dem.runfile import load_run
         from ..plots import plot_depth, plot_grains, save
 
-        flags = dict(model=model, v0=0.7, threads=threads)
+        flags = dict(model=model, v0=0.7, threads=threads, snapshot_every=5.0)
         if quick:
             flags.update(n=1500, width=50.0, height=30.0, t_max=150.0)
         cfg = build_config(None, **flags)
@@ -229,8 +229,12 @@ def register(app: typer.Typer) -> None:
         fig.axes[0].set_title("intruder depth")
         written = save(fig, out / "depth", ("png", "pdf"))
         run = load_run(path)
-        # the snapshot nearest the deepest point shows the force network under the intruder
-        k = int(abs(run.snapshot_times - res.summary["t_max"]).argmin())
+        # the snapshot where the grains push hardest on the intruder shows the force chains
+        import numpy as np
+
+        ser = res.series
+        fmag = np.interp(run.snapshot_times, ser["t"], np.hypot(ser["fx"], ser["fy"]))
+        k = int(np.argmax(np.where(run.snapshot_times > 0, fmag, -1.0)))
         snap = run.snapshot(k)
         fig = plot_grains(snap.pos, snap.radius, snap.kind, snap.force, width=snap.width)
         fig.axes[0].set_title(f"force magnitude at t = {snap.t:.0f} τc")
