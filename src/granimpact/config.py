@@ -214,16 +214,22 @@ def load_toml(path) -> ImpactConfig:
     from pydantic import ValidationError
 
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"config file not found: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "config file")
     try:
         return ImpactConfig.model_validate(data)
     except ValidationError as exc:
         raise InputError(f"{path}: " + describe_validation(exc)) from None
+
+
+def read_toml(path, what: str = "file") -> dict:
+    """Parse a TOML file; a missing or malformed file raises InputError naming it."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{what} not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
 
 
 def describe_validation(exc) -> str:

@@ -65,6 +65,11 @@ class Check:
         return {"name": self.name, "statement": self.statement, "passed": bool(self.passed),
                 "detail": self.detail, "informational": self.informational}
 
+    def markdown(self) -> str:
+        """One report line: PASS/FAIL, name, statement and the numbers."""
+        info = " (informational)" if self.informational else ""
+        return f"- **{'PASS' if self.passed else 'FAIL'}**{info} `{self.name}`: {self.statement}. {self.detail}"
+
 
 def _pm(row, col) -> str:
     m, s = row[f"{col}_mean"], row.get(f"{col}_std", math.nan)
@@ -493,10 +498,7 @@ def _report(study, spec, stats, checks, res, wall_s, quick, vary, timing=()) -> 
              f"{max(1, len(timing))} invocation(s) (this one {wall_s:.0f} s); sum of run wall "
              f"times {res['wall_s'].sum():.0f} s (beds not included)", "",
              "## Trend checks", ""]
-    for ch in checks:
-        tag = "PASS" if ch.passed else "FAIL"
-        info = " (informational)" if ch.informational else ""
-        lines.append(f"- **{tag}**{info} `{ch.name}`: {ch.statement}. {ch.detail}")
+    lines += [ch.markdown() for ch in checks]
     lines += ["", f"Thresholds: slow v0 <= {SLOW_V:g}, fast v0 >= {FAST_V:g}, overshoot when the mean "
               f"rebound > {OVERSHOOT_MIN:g} d, 'much shallower' > {100 * MUCH:g} %, 'close' < "
               f"{100 * CLOSE:g} %, 'strongly reduced' <= {REDUCED:g} x. rebound = z_max - "

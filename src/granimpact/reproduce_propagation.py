@@ -903,10 +903,7 @@ def propagation_report(table, checks, size, seeds, wall, bed_wall, files, beds=N
                      f"coordination {_f(b.get('coordination'), '.2f')}, surface "
                      f"{_f(b.get('surface_height'), '.1f')} d")
     lines += ["", "## Trend checks", ""]
-    for ch in checks:
-        tag = "PASS" if ch.passed else "FAIL"
-        info = " (informational)" if ch.informational else ""
-        lines.append(f"- **{tag}**{info} `{ch.name}`: {ch.statement}. {ch.detail}")
+    lines += [ch.markdown() for ch in checks]
     lines += ["", "## Runs (speeds in d/τ_c, times in τ_c)", "",
               "| run | k | v0 | t_c | M′ | v_f ± err | v_f t_c/d | co-moving v_f | P | P_bed | "
               "static/F_c | L_d [d] | fit bins |",
@@ -1134,10 +1131,7 @@ def fluctuation_statistics(runs: Sequence, out=None, tail_min: float = 1.0, orde
                  f"per bin over the pulse window, co-moving map); L_d(window): the whole run's "
                  f"time-integrated intensity", "",
                  "## Checks", ""]
-        for ch in checks:
-            info = " (informational)" if ch.informational else ""
-            lines.append(f"- **{'PASS' if ch.passed else 'FAIL'}**{info} `{ch.name}`: "
-                         f"{ch.statement}. {ch.detail}")
+        lines += [ch.markdown() for ch in checks]
         lines += ["", "## By impact speed (d/τ_c, τ_c, d)", "",
                   "| v0 | runs | dense | τ_d | std η | tail rate | v_int | L_d | L_d(window) | "
                   "L_d/τ_d | v_f |", "|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -32,7 +32,6 @@ import os
 import re
 import socket
 import time
-import tomllib
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +39,7 @@ from typing import Any, Callable
 
 import pandas as pd
 
-from .config import ImpactConfig, config_hash, describe_validation
+from .config import ImpactConfig, config_hash, describe_validation, read_toml
 from .errors import InputError
 from .fileio import atomic_path, write_text_atomic
 
@@ -199,12 +198,7 @@ def parse_spec(source, base_dir=None) -> SweepSpec:
     path = None
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise InputError(f"sweep file not found: {path}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"{path}: not valid TOML: {exc}") from None
+        data = read_toml(path, "sweep file")
         base_dir = path.parent if base_dir is None else Path(base_dir)
     else:
         data = dict(source)
@@ -222,12 +216,7 @@ def parse_spec(source, base_dir=None) -> SweepSpec:
     if "base" in opts:
         bpath = Path(opts["base"])
         bpath = bpath if bpath.is_absolute() else base_dir / bpath
-        try:
-            cfg_data = tomllib.loads(bpath.read_text())
-        except FileNotFoundError:
-            raise InputError(f"{where}base config not found: {bpath}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"{bpath}: not valid TOML: {exc}") from None
+        cfg_data = read_toml(bpath, f"{where}base config")
     for sec in _SECTIONS:
         if sec in data:
             cfg_data = _merge(cfg_data, {sec: data[sec]})
