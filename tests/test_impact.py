@@ -190,3 +190,19 @@ def test_blowup_after_a_checkpoint_keeps_it(cache, tmp_path):
         assert np.all(np.isfinite(g["pos"][()]))
         assert 0 < g.attrs["time"] < cfg.intruder.gap / cfg.intruder.v0 + 2 * cfg.run.dt
         assert not math.isnan(g.attrs["time"])
+
+
+def test_stop_at_rest_ends_the_run_early(cache):
+    """With run.stop_at_rest the run ends once the intruder has been slower than rest_speed for
+    rest_time: before t_max, and with the last rest_time of the series all below rest_speed."""
+    cfg = config(intruder=dict(v0=0.2),
+                 run=dict(t_max=400.0, stop_at_rest=True, rest_speed=2e-3, rest_time=10.0))
+    res = run_impact(cfg, out=None, cache_dir=cache)
+    s = res.series
+    assert s["t"].iloc[-1] < 400.0 - 1.0
+    tail = s[s["t"] >= s["t"].iloc[-1] - cfg.run.rest_time + 1e-9]
+    speed = np.hypot(tail["vx"], tail["vy"])
+    assert speed.max() < cfg.run.rest_speed
+    # and just before that window it was not at rest for rest_time yet (it stopped on time)
+    assert s["t"].iloc[-1] - s["t"][np.hypot(s["vx"], s["vy"]) >= cfg.run.rest_speed].iloc[-1] \
+        == pytest.approx(cfg.run.rest_time, abs=2 * cfg.run.dt)
