@@ -26,25 +26,26 @@ def min_image(dx, width):
     return dx
 
 
+@nb.njit(inline="always", cache=True)
+def _within(pos, radius, i, m, width, skin):
+    """Whether bodies i and m are closer than r_i + r_m + skin (minimum image in x)."""
+    dx = min_image(pos[i, 0] - pos[m, 0], width)
+    dy = pos[i, 1] - pos[m, 1]
+    cut = radius[i] + radius[m] + skin
+    return dx * dx + dy * dy < cut * cut
+
+
 @nb.njit(cache=True)
 def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cell_items,
               ncx, ncy, xoffs, skin, skin_big, out, o):
-    """Count the partners j > i of body i and write the first len(out) - o of them into out."""
+    """Count the partners j > i of body i and write the first len(out) - o of them into out.
+    Wall-wall pairs never interact and are left out."""
     cap = out.shape[0] - o
     c = 0
-    xi = pos[i, 0]
-    yi = pos[i, 1]
-    ri = radius[i]
-    ki = kind[i]
-    n = pos.shape[0]
+    wall_i = kind[i] == WALL
     if is_big[i]:
-        for m in range(i + 1, n):
-            if ki == WALL and kind[m] == WALL:
-                continue
-            dx = min_image(xi - pos[m, 0], width)
-            dy = yi - pos[m, 1]
-            cut = ri + radius[m] + skin_big
-            if dx * dx + dy * dy < cut * cut:
+        for m in range(i + 1, pos.shape[0]):
+            if not (wall_i and kind[m] == WALL) and _within(pos, radius, i, m, width, skin_big):
                 if c < cap:
                     out[o + c] = m
                 c += 1
@@ -57,28 +58,16 @@ def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, ce
         if yy < 0 or yy >= ncy:
             continue
         for ox in xoffs:
-            xx = (cx + ox) % ncx
-            cc = yy * ncx + xx
+            cc = yy * ncx + (cx + ox) % ncx
             for q in range(cell_start[cc], cell_start[cc + 1]):
                 m = cell_items[q]
-                if m <= i:
-                    continue
-                if ki == WALL and kind[m] == WALL:
-                    continue
-                dx = min_image(xi - pos[m, 0], width)
-                dy = yi - pos[m, 1]
-                cut = ri + radius[m] + skin
-                if dx * dx + dy * dy < cut * cut:
+                if m > i and not (wall_i and kind[m] == WALL) and \
+                        _within(pos, radius, i, m, width, skin):
                     if c < cap:
                         out[o + c] = m
                     c += 1
     for b in bigs:
-        if b <= i:
-            continue
-        dx = min_image(xi - pos[b, 0], width)
-        dy = yi - pos[b, 1]
-        cut = ri + radius[b] + skin_big
-        if dx * dx + dy * dy < cut * cut:
+        if b > i and _within(pos, radius, i, b, width, skin_big):
             if c < cap:
                 out[o + c] = b
             c += 1
