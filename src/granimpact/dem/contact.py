@@ -54,14 +54,6 @@ def gamma_exact(e: float, k: float, m_eff: float = 0.5) -> float:
     return 2.0 * L * w0 / math.sqrt(math.pi**2 + L**2)
 
 
-def restitution_linear(gamma: float, k: float, m_eff: float) -> tuple[float, float]:
-    """Analytic (restitution, contact duration) of a linear spring-dashpot contact."""
-    w0 = math.sqrt(k / m_eff)
-    wd = math.sqrt(w0**2 - gamma**2 / 4.0)
-    t = math.pi / wd
-    return math.exp(-gamma * t / 2.0), t
-
-
 @lru_cache(maxsize=64)
 def scale_free_coefficient(alpha: float, e: float) -> float:
     """c such that x'' + c x^((alpha-1)/2) x' + x^alpha = 0 rebounds with restitution e."""

@@ -115,7 +115,7 @@ def run_impact(cfg: ImpactConfig, out=None, bed: Bed | None = None, cache_dir=No
 
     rows: list[tuple] = []
     st = {"t_contact": None, "y_ref": None, "rest_since": None, "next_snap": 0.0,
-          "next_ckpt": 0.0, "last_good": None, "done": False}
+          "next_ckpt": 0.0, "last_good": None}
 
     def snapshot():
         ct = sim.contacts()
@@ -189,7 +189,7 @@ def run_impact(cfg: ImpactConfig, out=None, bed: Bed | None = None, cache_dir=No
     if writer is not None:
         snapshot()  # the final state
         timing = {k: summary[k] for k in ("wall_s", "particle_steps_per_s", "threads")}
-        writer.close({k: v for k, v in series.items()}, {k: v for k, v in summary.items() if k not in timing},
+        writer.close(series, {k: v for k, v in summary.items() if k not in timing},
                      csv=csv, t_offset=tc if not math.isnan(tc) else 0.0, timing=timing)
         if ckpt_path is not None:
             ckpt_path.unlink(missing_ok=True)

@@ -213,6 +213,3 @@ class NeighborSearch:
         fpair = np.zeros((len(pj), 4))  # recomputed by the force pass before any use
         rstart, rev = _reverse(start, pj, n)
         return ContactList(start, pj, spring, fpair, rstart, rev, pos.copy(), builds)
-
-    def big_indices(self, state) -> np.ndarray:
-        return np.flatnonzero(state.radius > self.big_radius)

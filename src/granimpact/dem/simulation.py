@@ -67,7 +67,6 @@ class Simulation:
         self.inv_mass = s.inv_mass
         self.inv_inertia = s.inv_inertia
         self.is_big = s.radius > self.search.big_radius
-        self.big = np.flatnonzero(self.is_big)
         self.clist = self.search.build(s, self.clist if self.clist is not None and
                                        len(self.clist.start) == s.n + 1 else None)
         self.epair = np.zeros(self.clist.n_pairs)

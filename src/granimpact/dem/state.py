@@ -100,12 +100,6 @@ class ContactList:
     pos_at_build: np.ndarray  # (N, 2)
     builds: int = 0
 
-    @classmethod
-    def empty(cls, n: int) -> "ContactList":
-        z = np.zeros(n + 1, np.int64)
-        return cls(z, np.zeros(0, np.int32), np.zeros((0, 2)), np.zeros((0, 4)), z.copy(),
-                   np.zeros(0, np.int64), np.zeros((n, 2)))
-
     @property
     def n_pairs(self) -> int:
         return len(self.j)
