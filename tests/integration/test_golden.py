@@ -1,0 +1,67 @@
+"""Bit identity across refactors: rerun the fixed small impacts of tests/data/make_golden.py and
+compare every dataset and attribute of the run file with the stored ones.
+
+The stored files were made before the package was reorganised; any change in the order of
+floating-point operations shows up here as a failed `np.array_equal`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+BASE = dict(bed=dict(n=300, width=20.0, height=20.0, settle_ke=1e-6, relax_time=20.0),
+            intruder=dict(diameter=4.0),
+            run=dict(t_max=30.0, threads=1, snapshot_every=10.0))
+WALL_CLOCK = {"created", "timing"}  # attributes that differ between reruns by design
+
+
+def _walk(f: h5py.File) -> dict:
+    items = {}
+    f.visititems(lambda name, obj: items.__setitem__(name, obj))
+    return items
+
+
+def _attrs(obj) -> dict:
+    return {k: obj.attrs[k] for k in obj.attrs if k not in WALL_CLOCK}
+
+
+def _same_attr(a, b) -> bool:
+    if isinstance(a, str) and a[:1] in "{[":
+        return json.loads(a) == json.loads(b)
+    return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model", [1, 2])
+def test_run_file_bit_identical(model, tmp_path):
+    from granimpact.config import ImpactConfig; from granimpact.dem import prepare_bed, run_impact
+
+    cfg = ImpactConfig.model_validate(BASE)
+    cfg = cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
+    bed = prepare_bed(cfg, cache_dir=tmp_path / "beds", threads=1)
+    new = run_impact(cfg, out=tmp_path / f"model{model}.h5", bed=bed).path
+    with h5py.File(DATA / f"golden_model{model}.h5", "r") as fo, h5py.File(new, "r") as fn:
+        old_items, new_items = _walk(fo), _walk(fn)
+        assert sorted(old_items) == sorted(new_items)
+        a_old, a_new = _attrs(fo), _attrs(fn)
+        assert sorted(a_old) == sorted(a_new)
+        for k in a_old:
+            assert _same_attr(a_old[k], a_new[k]), f"root attribute {k} differs"
+        n_datasets = 0
+        for name, obj in old_items.items():
+            other = new_items[name]
+            o_at, n_at = _attrs(obj), _attrs(other)
+            assert sorted(o_at) == sorted(n_at), name
+            for k in o_at:
+                assert _same_attr(o_at[k], n_at[k]), f"{name} attribute {k} differs"
+            if isinstance(obj, h5py.Dataset):
+                assert obj.dtype == other.dtype, name
+                assert np.array_equal(obj[()], other[()]), f"dataset {name} differs"
+                n_datasets += 1
+        assert n_datasets > 20  # series columns, bodies and snapshots were all compared
