@@ -19,7 +19,7 @@ from granimpact.models.collisional import (
     ogive_I,
     profile_functionals,
 )
-from granimpact.models.shapes import Circle, ConvexPolygon, Ogive, Profile, Triangle
+from granimpact.models.collisional.shapes import Circle, ConvexPolygon, Ogive, Profile, Triangle
 
 W, A, M = 0.0965, 0.0107, 0.219  # the paper's triangles
 
@@ -274,7 +274,7 @@ def test_poncelet_link_stopping_depth():
     t = Triangle(s, W, area=A, mass=M)
     f0 = 1.35 * M * g
     b = 7.6 * W / (1 + s * s) + 0.2 * (1 - math.exp(-2 * s))  # h0 by hand
-    law = t.poncelet_law(f0=f0)
+    law = poncelet_law(t, f0=f0)
     ref = M / (2 * b) * math.log(1 + b * v0**2 / (f0 - M * g))  # physics.md 1.2 item 6
     assert law.z_stop(v0) == pytest.approx(ref, rel=1e-9)
     from granimpact.models.collisional import predict_impact
@@ -282,7 +282,7 @@ def test_poncelet_link_stopping_depth():
     p = predict_impact(t, v0, f0=f0, n=201)
     assert p.h0 == pytest.approx(b, rel=1e-12) and p.z_stop == pytest.approx(ref, rel=1e-9)
     assert p.trajectory.z[-1] == pytest.approx(ref, rel=1e-6)  # ODE rtol 1e-10
-    no_tip = t.poncelet_law(f0=f0, tip=False, B0=8.0)
+    no_tip = poncelet_law(t, f0=f0, tip=False, B0=8.0)
     b2 = 8.0 * W / (1 + s * s)
     assert no_tip.z_stop(v0) == pytest.approx(M / (2 * b2) * math.log(1 + b2 * v0**2 / (f0 - M * g)),
                                               rel=1e-9)

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from granimpact.config import ImpactConfig
-from granimpact.dem import load_run, prepare_bed, run_impact
-from granimpact.dem.runfile import SERIES_COLUMNS
+from granimpact.dem import prepare_bed, run_impact
+from granimpact.io.runfile import load_run
+from granimpact.io.runfile import SERIES_COLUMNS
 from granimpact.errors import SimulationBlowup
 
 # A 300-grain bed (settling shortened: KE threshold 1e-6 and 20 tau_c of relaxation, ~2 s)

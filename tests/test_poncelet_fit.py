@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from granimpact.analysis.trajectories import (
+from granimpact.analysis.poncelet_fit import (
     Smoothing,
     Trajectory,
     TrajectorySet,
@@ -233,9 +233,9 @@ def test_sweep_folder_with_run_files(tmp_path, monkeypatch):
         return types.SimpleNamespace(series=series[str(path)], intruder_mass=50.0, g=1.2e-3,
                                      config={}, summary={})
 
-    fake = types.ModuleType("granimpact.dem.runfile")
+    fake = types.ModuleType("granimpact.io.runfile")
     fake.load_run = load_run
-    monkeypatch.setitem(sys.modules, "granimpact.dem.runfile", fake)
+    monkeypatch.setitem(sys.modules, "granimpact.io.runfile", fake)
     (tmp_path / "v0" / "run.checkpoint.h5").write_bytes(b"")  # left by a blown-up run: skipped
     ts = load_trajectories([tmp_path])
     assert len(ts) == 4 and ts.units == "DEM" and ts.mass == 50.0

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from granimpact.errors import InputError
-from granimpact.reproduce import (FRICTION_ORDER, STUDIES, check_friction, check_restitution,
+from granimpact.studies.impacts import (FRICTION_ORDER, STUDIES, check_friction, check_restitution,
                                   check_speeds, grains_for, study_spec)
 
 
@@ -167,16 +167,16 @@ def test_reproduce_speeds_quick_writes_figure_table_and_report(tmp_path):
 @pytest.mark.skipif(not os.environ.get("GRANIMPACT_FULL_STUDIES"),
                     reason="full paper study (minutes); set GRANIMPACT_FULL_STUDIES=1")
 def test_full_speeds_study_passes(tmp_path):
-    from granimpact.reproduce import reproduce
+    from granimpact.studies.impacts import reproduce
 
-    s = reproduce("speeds", tmp_path / "speeds", show_progress=False)
+    s = reproduce("speeds", tmp_path / "speeds")
     assert s["all_passed"], s["checks"]
 
 
 def test_first_rebound_sees_an_overshoot_that_sinks_again():
     import numpy as np
 
-    from granimpact.reproduce import first_rebound
+    from granimpact.studies.impacts import first_rebound
 
     t = np.linspace(0, 400, 4001)
     # stops at z = 7 at t = 55, rises to 5.7, then sinks to 7.7 (as static friction does)

@@ -13,7 +13,7 @@ from scipy import integrate
 from scipy.spatial import ConvexHull
 
 from granimpact.errors import InputError
-from granimpact.models.shapes import (
+from granimpact.models.collisional.shapes import (
     BRONZE_AREAL_DENSITY,
     Circle,
     ConvexPolygon,

@@ -14,7 +14,8 @@ import pandas as pd
 import pytest
 
 from granimpact.errors import InputError
-from granimpact.sweep import (RESULT_COLUMNS, _dask_client, apply_params, build_jobs,
+from granimpact.sweep.execute import _dask_client
+from granimpact.sweep import (RESULT_COLUMNS, apply_params, build_jobs,
                               parse_spec, run_sweep, run_state)
 
 TINY = {
@@ -102,7 +103,7 @@ def test_spec_file_with_base_and_errors(tmp_path):
 def test_four_run_sweep_on_local_cluster(tmp_path, cache):
     """Its own default local cluster (one process per core, numba threads limited)."""
     spec = tiny_spec(cache, grid={"intruder.v0": [0.3, 0.7], "bed.seed": [0, 1]})
-    out = run_sweep(spec, tmp_path / "sw", show_progress=False)
+    out = run_sweep(spec, tmp_path / "sw")
     assert out.counts["ok"] == 4 and out.counts["done"] == 4 and out.counts["failed"] == 0
     res = pd.read_parquet(out.results_path)
     assert list(res.columns[: len(RESULT_COLUMNS)]) == RESULT_COLUMNS
@@ -129,11 +130,11 @@ def test_four_run_sweep_on_local_cluster(tmp_path, cache):
 def test_resume_skips_finished_and_never_trusts_partial(tmp_path, cache, client):
     spec = tiny_spec(cache, grid={"intruder.v0": [0.3, 0.5, 0.7]})
     folder = tmp_path / "sw"
-    first = run_sweep(spec, folder, client=client, show_progress=False)
+    first = run_sweep(spec, folder, client=client)
     assert first.counts["done"] == 3
     runs = folder / "runs"
     mtimes = {p.name: p.stat().st_mtime_ns for p in runs.glob("*.h5")}
-    again = run_sweep(spec, folder, client=client, show_progress=False)
+    again = run_sweep(spec, folder, client=client)
     assert again.counts["skipped"] == 3 and again.counts["done"] == 0
     assert {p.name: p.stat().st_mtime_ns for p in runs.glob("*.h5")} == mtimes
     # an interrupted run: only its temporary file exists; a truncated file under the final
@@ -144,7 +145,7 @@ def test_resume_skips_finished_and_never_trusts_partial(tmp_path, cache, client)
     os.utime(tmp, (1e9, 1e9))  # an old leftover (recent ones may belong to a live run)
     (runs / f"{broken}.h5").write_bytes(b"\x89HDF\r\n partial")
     assert run_state(runs, victim)[0] == "pending" and run_state(runs, broken)[0] == "pending"
-    third = run_sweep(spec, folder, client=client, show_progress=False)
+    third = run_sweep(spec, folder, client=client)
     assert third.counts["skipped"] == 1 and third.counts["done"] == 2
     assert third.counts["ok"] == 3
     assert not list(runs.glob(".*.tmp"))
@@ -156,7 +157,7 @@ def test_failing_run_is_recorded_and_others_finish(tmp_path, cache, client):
     spec = tiny_spec(cache, runs=[{"name": "good"},
                                   {"name": "blowup", "intruder.mass": 1e4, "intruder.v0": 20.0},
                                   {"name": "good2", "intruder.v0": 0.4}])
-    out = run_sweep(spec, tmp_path / "sw", client=client, show_progress=False)
+    out = run_sweep(spec, tmp_path / "sw", client=client)
     res = out.results.set_index("name")
     assert res.loc["blowup", "status"] == "error"
     assert "SimulationBlowup" in res.loc["blowup", "error"]
@@ -164,16 +165,16 @@ def test_failing_run_is_recorded_and_others_finish(tmp_path, cache, client):
     assert out.counts == {**out.counts, "ok": 2, "error": 1, "failed": 1}
     assert not (tmp_path / "sw" / "runs" / f"{res.loc['blowup', 'run_id']}.h5").exists()
     # a resumed sweep keeps the recorded failure without running it again
-    again = run_sweep(spec, tmp_path / "sw", client=client, show_progress=False)
+    again = run_sweep(spec, tmp_path / "sw", client=client)
     assert again.counts["skipped"] == 3 and again.counts["error"] == 1
     # ... unless asked to retry it (it fails again, deterministically)
-    third = run_sweep(spec, tmp_path / "sw", client=client, show_progress=False, retry_failed=True)
+    third = run_sweep(spec, tmp_path / "sw", client=client, retry_failed=True)
     assert third.counts["done"] == 0 and third.counts["failed"] == 1
 
 
 def test_dead_worker_is_retried(tmp_path, cache, client):
     spec = tiny_spec(cache, runs=[{"name": f"{FAULT}-a"}, {"name": "calm", "intruder.v0": 0.4}])
-    out = run_sweep(spec, tmp_path / "sw", client=client, show_progress=False, retries=1)
+    out = run_sweep(spec, tmp_path / "sw", client=client, retries=1)
     res = out.results.set_index("name")
     assert (res["status"] == "ok").all()
     assert res.loc[f"{FAULT}-a", "attempts"] == 2 and res.loc["calm", "attempts"] == 1
@@ -182,7 +183,7 @@ def test_dead_worker_is_retried(tmp_path, cache, client):
 def test_worker_dying_every_time_is_killed_after_retries(tmp_path, cache, monkeypatch):
     monkeypatch.setenv("GRANIMPACT_SWEEP_FAULT", f"die-always:{FAULT_ALWAYS}")
     spec = tiny_spec(cache, runs=[{"name": FAULT_ALWAYS}, {"name": "calm", "intruder.v0": 0.4}])
-    out = run_sweep(spec, tmp_path / "sw", show_progress=False, workers=2, retries=1)
+    out = run_sweep(spec, tmp_path / "sw", workers=2, retries=1)
     res = out.results.set_index("name")
     assert res.loc[FAULT_ALWAYS, "status"] == "killed"
     assert "worker died" in res.loc[FAULT_ALWAYS, "error"]

@@ -241,26 +241,36 @@ def describe_validation(exc) -> str:
     return "; ".join(parts)
 
 
-def set_path(cfg: ImpactConfig, dotted: str, value) -> ImpactConfig:
-    """Return a copy of ``cfg`` with the field at ``dotted`` (e.g. 'contact.grain.mu') set."""
+def apply_params(cfg: ImpactConfig, params: dict) -> ImpactConfig:
+    """``cfg`` with each dotted field of ``params`` set (validated).
+
+    Fields of ``contact.intruder`` are set last: the intruder pair starts as a copy of the
+    grain pair (when unset), so grain values given in the same run are inherited first.
+    """
     from pydantic import ValidationError
 
     data = cfg.model_dump()
-    node = data
-    keys = dotted.split(".")
-    for k in keys[:-1]:
-        if not isinstance(node, dict) or k not in node:
+    for dotted in sorted(params, key=lambda k: k.startswith("contact.intruder.")):
+        node, keys = data, dotted.split(".")
+        for k in keys[:-1]:
+            if not isinstance(node, dict) or k not in node:
+                raise InputError(f"unknown config field {dotted!r}")
+            if node[k] is None:  # contact.intruder unset = the same as contact.grain
+                node[k] = dict(data["contact"]["grain"])
+            node = node[k]
+        if not isinstance(node, dict) or keys[-1] not in node or isinstance(node[keys[-1]], dict):
             raise InputError(f"unknown config field {dotted!r}")
-        if node[k] is None:  # e.g. contact.intruder defaults to None = same as grain
-            node[k] = dict(data["contact"]["grain"])
-        node = node[k]
-    if not isinstance(node, dict) or keys[-1] not in node:
-        raise InputError(f"unknown config field {dotted!r}")
-    node[keys[-1]] = value
-    try:
+        node[keys[-1]] = params[dotted]
+    try:  # validated once, so that e.g. bed.n and bed.width may change together
         return ImpactConfig.model_validate(data)
     except ValidationError as exc:
-        raise InputError(describe_validation(exc)) from None
+        where = f"{params}: " if len(params) > 1 else ""
+        raise InputError(where + describe_validation(exc)) from None
+
+
+def set_path(cfg: ImpactConfig, dotted: str, value) -> ImpactConfig:
+    """Return a copy of ``cfg`` with the field at ``dotted`` (e.g. 'contact.grain.mu') set."""
+    return apply_params(cfg, {dotted: value})
 
 
 def dump_toml(data: dict) -> str:

@@ -30,7 +30,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..errors import InputError
-from .signals import _axes, _check_choice, _check_range, _Computed
+from .._util.validation import check_choice, check_range
+from ._base import Computed, axes
 from .spacetime import DISTANCES, Frame, Front, _wrap, relative_polar
 
 
@@ -42,7 +43,7 @@ def participation_ratio(values, reference: float, threshold: float = 2.0) -> flo
     return float(np.mean(v > threshold * reference))
 
 
-class Participation(_Computed):
+class Participation(Computed):
     """Participation ratio P(t) between the intruder and the front (freud-like).
 
     Parameters
@@ -60,17 +61,17 @@ class Participation(_Computed):
 
     def __init__(self, threshold=2.0, reference="bed", slice_width=math.pi, direction=0.0,
                  r_min=0.0, r_max=None, distance="surface", min_grains=5):
-        self._thr = _check_range("threshold", threshold, 0, lo_open=True)
+        self._thr = check_range("threshold", threshold, 0, lo_open=True)
         if isinstance(reference, str):
-            self._ref = _check_choice("reference", reference, ("bed", "region"))
+            self._ref = check_choice("reference", reference, ("bed", "region"))
         else:
-            self._ref = _check_range("reference", reference, 0, lo_open=True)
-        self._slice = _check_range("slice_width", slice_width, 0, 2 * math.pi, lo_open=True)
-        self._dir = _check_range("direction", direction, -math.pi, math.pi)
-        self._r_min = _check_range("r_min", r_min)
-        self._r_max = None if r_max is None else _check_range("r_max", r_max, self._r_min, lo_open=True)
-        self._distance = _check_choice("distance", distance, DISTANCES)
-        self._min = int(_check_range("min_grains", min_grains, 1))
+            self._ref = check_range("reference", reference, 0, lo_open=True)
+        self._slice = check_range("slice_width", slice_width, 0, 2 * math.pi, lo_open=True)
+        self._dir = check_range("direction", direction, -math.pi, math.pi)
+        self._r_min = check_range("r_min", r_min)
+        self._r_max = None if r_max is None else check_range("r_max", r_max, self._r_min, lo_open=True)
+        self._distance = check_choice("distance", distance, DISTANCES)
+        self._min = int(check_range("min_grains", min_grains, 1))
 
     def _front_distances(self, front, ts):
         if isinstance(front, Front):
@@ -154,7 +155,7 @@ class Participation(_Computed):
     def plot(self, ax=None):
         """P(t) (left axis) and the number of grains in the region (right axis)."""
         self._need()
-        fig, (a,) = _axes(ax, 1)
+        fig, (a,) = axes(ax, 1)
         a.plot(self._t, self._P, "o-", ms=3, label="P")
         a.set_ylim(0, 1.05)
         a.set_xlabel(r"t [$\tau_c$]")

@@ -47,116 +47,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .._util.fitting import linear_fit
+from .._util.validation import as_1d, check_choice, check_range
 from ..errors import InputError
-
-# ---------------------------------------------------------------------------------------------
-# small shared helpers (also used by spacetime.py and network.py)
-# ---------------------------------------------------------------------------------------------
-
-
-def _load_run(run):
-    """``run`` itself if it looks like a loaded run, else ``granimpact.dem.runfile.load_run(run)``."""
-    if hasattr(run, "series") or hasattr(run, "snapshot"):
-        return run
-    if not Path(run).exists():
-        raise InputError(f"run: file not found: {run}")
-    try:
-        from ..dem.runfile import load_run
-    except ImportError as exc:  # the analysis layer works without the DEM engine
-        raise InputError(
-            f"run: cannot read DEM run file {run}: granimpact.dem.runfile is not available "
-            f"({exc}); pass plain arrays instead"
-        ) from None
-    try:
-        return load_run(run)
-    except (OSError, KeyError, ValueError) as exc:
-        raise InputError(f"run: cannot read {run}: {exc}") from None
-
-
-def _as_1d(name: str, x, min_len: int = 1) -> np.ndarray:
-    try:
-        arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: must be a 1-D array of numbers") from None
-    if arr.ndim != 1:
-        raise InputError(f"{name}: must be 1-D, got shape {arr.shape}")
-    if arr.size < min_len:
-        raise InputError(f"{name}: needs at least {min_len} values, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{name}: contains NaN or infinite values")
-    return arr
-
-
-def _check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: must be a number, got {value!r}") from None
-    ok = math.isfinite(v)
-    if lo is not None:
-        ok = ok and (v > lo if lo_open else v >= lo)
-    if hi is not None:
-        ok = ok and (v < hi if hi_open else v <= hi)
-    if not ok:
-        lb, rb = ("(" if lo_open else "["), (")" if hi_open else "]")
-        lo_s = "-inf" if lo is None else f"{lo:g}"
-        hi_s = "inf" if hi is None else f"{hi:g}"
-        raise InputError(f"{name}: must be in {lb}{lo_s}, {hi_s}{rb}, got {value!r}")
-    return v
-
-
-def _check_choice(name: str, value, choices):
-    if value not in choices:
-        raise InputError(f"{name}: must be one of {list(choices)}, got {value!r}")
-    return value
-
-
-def _linear_fit(x, y, w=None):
-    """Weighted least squares ``y = a + b x``; returns (a, b, se_a, se_b).
-
-    ``w`` are relative weights (1/sigma^2 up to a common factor); the residual scale is
-    estimated from the scatter, so the standard errors are the usual OLS/WLS ones.
-    """
-    x = np.asarray(x, float)
-    y = np.asarray(y, float)
-    n = x.size
-    if n < 3:
-        raise InputError(f"fit: needs at least 3 points, got {n}")
-    w = np.ones(n) if w is None else np.asarray(w, float)
-    W = w.sum()
-    xm = (w * x).sum() / W
-    ym = (w * y).sum() / W
-    sxx = (w * (x - xm) ** 2).sum()
-    if not sxx > 0:
-        raise InputError("fit: all abscissae are equal")
-    b = (w * (x - xm) * (y - ym)).sum() / sxx
-    a = ym - b * xm
-    s2 = (w * (y - a - b * x) ** 2).sum() / (n - 2)
-    return float(a), float(b), math.sqrt(s2 * (1.0 / W + xm**2 / sxx)), math.sqrt(s2 / sxx)
-
-
-def _axes(ax, n: int, figsize=None):
-    """(figure, list of n Axes); creates the figure when ``ax`` is None."""
-    if ax is None:
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=figsize or (4.2 * n, 3.4), layout="constrained")
-        return fig, list(fig.subplots(1, n, squeeze=False)[0])
-    axes = list(np.atleast_1d(np.asarray(ax, dtype=object)).ravel())
-    if len(axes) != n:
-        raise InputError(f"ax: expected {n} Axes, got {len(axes)}")
-    return axes[0].figure, axes
-
-
-class _Computed:
-    """Mixin: properties raise a clear error before compute()."""
-
-    _done = False
-
-    def _need(self):
-        if not self._done:
-            raise RuntimeError(f"{type(self).__name__}: call compute(...) first")
-
+from ._base import Computed, axes, load_run_arg
 
 # ---------------------------------------------------------------------------------------------
 # building blocks on plain arrays
@@ -171,8 +65,8 @@ COMPONENTS = ("fy", "fx", "magnitude")
 
 def uniform_signal(t, F):
     """Return (t, F, dt) on a uniform grid (linear resampling at the median spacing if needed)."""
-    t = _as_1d("t", t, 3)
-    F = _as_1d("F", F, 3)
+    t = as_1d("t", t, 3)
+    F = as_1d("F", F, 3)
     if t.size != F.size:
         raise InputError(f"F: length {F.size} differs from t length {t.size}")
     dts = np.diff(t)
@@ -188,8 +82,8 @@ def uniform_signal(t, F):
 
 def slow_force(t, F, slow: str = "poly", order: int = 3, window: float | None = None):
     """F_slow(t): polynomial fit of degree ``order`` or Savitzky-Golay smoothing over ``window``."""
-    _check_choice("slow", slow, SLOW_METHODS)
-    order = int(_check_range("order", order, 0, 12))
+    check_choice("slow", slow, SLOW_METHODS)
+    order = int(check_range("order", order, 0, 12))
     t = np.asarray(t, float)
     F = np.asarray(F, float)
     if slow == "poly":
@@ -199,7 +93,7 @@ def slow_force(t, F, slow: str = "poly", order: int = 3, window: float | None = 
     if window is None:
         raise InputError("window: savgol smoothing needs a window (time units), got None")
     dt = float(np.median(np.diff(t)))
-    nwin = int(round(_check_range("window", window, 0, lo_open=True) / dt)) | 1  # odd
+    nwin = int(round(check_range("window", window, 0, lo_open=True) / dt)) | 1  # odd
     if nwin <= order or nwin > t.size:
         raise InputError(
             f"window: must span more than order+1={order + 1} samples and at most the signal "
@@ -262,7 +156,7 @@ def autocorrelation(signals, max_lag: int):
 
 def decay_time(lags, acf, method: str = "efold", fit_floor: float = 0.1):
     """Decay time of an autocorrelation (definitions in the module docstring). NaN if undefined."""
-    _check_choice("tau_method", method, TAU_METHODS)
+    check_choice("tau_method", method, TAU_METHODS)
     lags = np.asarray(lags, float)
     acf = np.asarray(acf, float)
     good = np.isfinite(acf)
@@ -299,7 +193,7 @@ def decay_time(lags, acf, method: str = "efold", fit_floor: float = 0.1):
     if kmax - 1 < 3:
         return math.nan
     # ln acf = ln A - lag/tau, weights acf^2 (constant absolute noise on acf)
-    _, b, _, _ = _linear_fit(lags[sel], np.log(acf[sel]), w=acf[sel] ** 2)
+    _, b, _, _ = linear_fit(lags[sel], np.log(acf[sel]), w=acf[sel] ** 2)
     return float(-1.0 / b) if b < 0 else math.nan
 
 
@@ -320,8 +214,8 @@ def force_signal(run, component: str = "fy", until_stop: bool = True):
     and with ``until_stop`` only up to the first sample where the intruder stops descending
     (vz <= 0, z positive downward). Units: t in tau_c, F in m d / tau_c^2.
     """
-    _check_choice("component", component, COMPONENTS)
-    run = _load_run(run)
+    check_choice("component", component, COMPONENTS)
+    run = load_run_arg(run)
     s = run.series
     t = np.asarray(s["t"], float)
     if component == "magnitude":
@@ -372,7 +266,7 @@ def read_signal(path, component: str = "fy", until_stop: bool = True):
 # ---------------------------------------------------------------------------------------------
 
 
-class ForceFluctuations(_Computed):
+class ForceFluctuations(Computed):
     """Fluctuations eta = F/F_slow of the force on the intruder, pooled over runs (freud-like).
 
     >>> ff = ForceFluctuations(order=3)
@@ -404,15 +298,15 @@ class ForceFluctuations(_Computed):
         tail_min: float = 1.0,
         t_range: tuple[float, float] | None = None,
     ):
-        self._slow = _check_choice("slow", slow, SLOW_METHODS)
-        self._order = int(_check_range("order", order, 0, 12))
-        self._window = None if window is None else _check_range("window", window, 0, lo_open=True)
-        self._min_frac = _check_range("min_slow_fraction", min_slow_fraction, 0, 1, hi_open=True)
-        self._max_lag = None if max_lag is None else _check_range("max_lag", max_lag, 0, lo_open=True)
-        self._tau_method = _check_choice("tau_method", tau_method, TAU_METHODS)
-        self._fit_floor = _check_range("fit_floor", fit_floor, 0, 1, lo_open=True, hi_open=True)
-        self._bins = int(_check_range("bins", bins, 3, 10000))
-        self._tail_min = _check_range("tail_min", tail_min)
+        self._slow = check_choice("slow", slow, SLOW_METHODS)
+        self._order = int(check_range("order", order, 0, 12))
+        self._window = None if window is None else check_range("window", window, 0, lo_open=True)
+        self._min_frac = check_range("min_slow_fraction", min_slow_fraction, 0, 1, hi_open=True)
+        self._max_lag = None if max_lag is None else check_range("max_lag", max_lag, 0, lo_open=True)
+        self._tau_method = check_choice("tau_method", tau_method, TAU_METHODS)
+        self._fit_floor = check_range("fit_floor", fit_floor, 0, 1, lo_open=True, hi_open=True)
+        self._bins = int(check_range("bins", bins, 3, 10000))
+        self._tail_min = check_range("tail_min", tail_min)
         if t_range is not None:
             t_range = (float(t_range[0]), float(t_range[1]))
             if not t_range[1] > t_range[0]:
@@ -620,7 +514,7 @@ class ForceFluctuations(_Computed):
         sel = (c >= self._tail_min) & (n >= 5)
         if sel.sum() < 3:
             return math.nan
-        _, b, _, _ = _linear_fit(c[sel], np.log(p[sel]), w=n[sel])
+        _, b, _, _ = linear_fit(c[sel], np.log(p[sel]), w=n[sel])
         return -b
 
     @property
@@ -659,7 +553,7 @@ class ForceFluctuations(_Computed):
         ``ax``: None (new figure) or a sequence of 3 Axes. Returns the Figure.
         """
         self._need()
-        fig, (a1, a2, a3) = _axes(ax, 3)
+        fig, (a1, a2, a3) = axes(ax, 3)
         a1.plot(self.t[0], self.eta[0], lw=0.6)
         a1.axhline(1.0, color="k", lw=0.8)
         a1.set_xlabel("t")

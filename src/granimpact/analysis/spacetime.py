@@ -62,7 +62,9 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import InputError
-from .signals import _axes, _check_choice, _check_range, _Computed, _linear_fit, _load_run
+from .._util.fitting import linear_fit
+from .._util.validation import check_choice, check_range
+from ._base import Computed, axes, load_run_arg
 
 KERNELS = ("gaussian", "lucy")
 NORMALIZATIONS = ("mean", "area", "sum")
@@ -130,7 +132,7 @@ def grain_scalar(snapshot, quantity: str = "force") -> np.ndarray:
     """Per-body scalar of a snapshot: 'force' (sum of contact-force magnitudes, m d/tau_c^2),
     'pressure' |sxx + syy|/2 or 'shear' sqrt((sxx - syy)^2 + 4 sxy^2) (the photoelastic
     principal-stress difference) from the Love-Weber stress (force/length)."""
-    _check_choice("quantity", quantity, QUANTITIES)
+    check_choice("quantity", quantity, QUANTITIES)
     if quantity == "force":
         return np.asarray(snapshot.force, float)
     s = np.asarray(snapshot.stress, float)
@@ -142,8 +144,8 @@ def grain_scalar(snapshot, quantity: str = "force") -> np.ndarray:
 def frames_from_run(run, quantity: str = "force", indices=None, t_min: float | None = None,
                     t_max: float | None = None) -> list[Frame]:
     """Frames (grains only, kind 0) from a DEM run file or loaded run."""
-    _check_choice("quantity", quantity, QUANTITIES)
-    run = _load_run(run)
+    check_choice("quantity", quantity, QUANTITIES)
+    run = load_run_arg(run)
     times = np.asarray(run.snapshot_times, float)
     idx = range(len(times)) if indices is None else indices
     frames = []
@@ -218,7 +220,7 @@ def _wrap(a):
 
 def kernel(s, name: str = "gaussian", width: float = 1.0):
     """Coarse-graining kernel W(s) in distance (1/d), normalised to 1 (see module docstring)."""
-    _check_choice("kernel", name, KERNELS)
+    check_choice("kernel", name, KERNELS)
     s = np.asarray(s, float)
     if name == "gaussian":
         return np.exp(-0.5 * (s / width) ** 2) / (math.sqrt(2 * math.pi) * width)
@@ -301,7 +303,7 @@ class Front:
                 "threshold": self.threshold}
 
     def plot(self, ax=None):
-        fig, (a,) = _axes(ax, 1)
+        fig, (a,) = axes(ax, 1)
         ok = np.isfinite(self._arr)
         a.plot(self._arr[ok & ~self._used], self._r[ok & ~self._used], "x", color="grey")
         a.plot(self._arr[self._used], self._r[self._used], "o", ms=3, label="arrival")
@@ -330,10 +332,10 @@ def detect_front(t, r, field, method="threshold", threshold=0.5, baseline="first
         raise InputError(f"t: front detection needs at least 3 frames, got {t.size}")
     if not np.all(np.diff(t) > 0):
         raise InputError("t: frame times must be strictly increasing")
-    _check_choice("method", method, FRONT_METHODS)
-    _check_choice("baseline", baseline, BASELINES)
-    threshold = _check_range("threshold", threshold, 0, 1, lo_open=True, hi_open=True)
-    min_amplitude = _check_range("min_amplitude", min_amplitude, 0, 1)
+    check_choice("method", method, FRONT_METHODS)
+    check_choice("baseline", baseline, BASELINES)
+    threshold = check_range("threshold", threshold, 0, 1, lo_open=True, hi_open=True)
+    min_amplitude = check_range("min_amplitude", min_amplitude, 0, 1)
     b = _baseline(field, baseline)
     g = np.where(np.isnan(field), -np.inf, field - b)  # NaN (no grains) never crosses
     amp = np.max(g, axis=0)
@@ -364,7 +366,7 @@ def detect_front(t, r, field, method="threshold", threshold=0.5, baseline="first
             f"field: a front was found in only {int(sel.sum())} distance bins (need >= 3); "
             "check r_range, threshold, or the time range of the frames"
         )
-    a, s, se_a, se_s = _linear_fit(r[sel], arrival[sel])
+    a, s, se_a, se_s = linear_fit(r[sel], arrival[sel])
     if not s > 0:
         raise InputError("field: arrival times do not increase with distance; no outgoing front")
     dr = float(np.median(np.diff(r))) if r.size > 1 else 1.0
@@ -404,7 +406,7 @@ class Decay:
                 "intensity": self._kind}
 
     def plot(self, ax=None):
-        fig, (a,) = _axes(ax, 1)
+        fig, (a,) = axes(ax, 1)
         pos = self._I > 0
         a.semilogy(self._r[pos], self._I[pos], "o", ms=3, label="pulse intensity")
         rr = self._r[self._used]
@@ -424,8 +426,8 @@ def fit_decay(t, r, field, t_range=None, r_range=None, intensity="integral", bas
     field = np.asarray(field, float)
     if field.shape != (t.size, r.size):
         raise InputError(f"field: shape must be (n_t, n_r) = ({t.size}, {r.size}), got {field.shape}")
-    _check_choice("intensity", intensity, ("integral", "peak"))
-    _check_choice("baseline", baseline, BASELINES)
+    check_choice("intensity", intensity, ("integral", "peak"))
+    check_choice("baseline", baseline, BASELINES)
     b = _baseline(field, baseline)
     g = np.nan_to_num(field - b, nan=0.0)
     keep = np.ones(t.size, bool) if t_range is None else (t >= t_range[0]) & (t <= t_range[1])
@@ -437,7 +439,7 @@ def fit_decay(t, r, field, t_range=None, r_range=None, intensity="integral", bas
     sel = _select(r, r_range) & complete & (I > 0)
     if sel.sum() < 3:
         raise InputError(f"r_range: needs >= 3 bins with positive intensity, got {int(sel.sum())}")
-    a, s, _, se_s = _linear_fit(r[sel], np.log(I[sel]))
+    a, s, _, se_s = linear_fit(r[sel], np.log(I[sel]))
     if not s < 0:
         raise InputError("field: pulse intensity does not decay with distance; no L_d")
     dr = float(np.median(np.diff(r))) if r.size > 1 else 1.0
@@ -450,7 +452,7 @@ def fit_decay(t, r, field, t_range=None, r_range=None, intensity="integral", bas
 # ---------------------------------------------------------------------------------------------
 
 
-class SpaceTime(_Computed):
+class SpaceTime(Computed):
     """Coarse-grained map phi(t, r) of a per-grain scalar in an angular slice below the intruder.
 
     Parameters (lengths in d, angles in radians; see the module docstring for definitions)
@@ -471,16 +473,16 @@ class SpaceTime(_Computed):
     def __init__(self, slice_width=math.pi / 8, direction=0.0, r_min=0.0, r_max=30.0, dr=0.5,
                  kernel="gaussian", kernel_width=1.0, normalize="mean", origin="intruder",
                  distance="surface"):
-        self._slice = _check_range("slice_width", slice_width, 0, 2 * math.pi, lo_open=True)
-        self._dir = _check_range("direction", direction, -math.pi, math.pi)
-        self._r_min = _check_range("r_min", r_min, -1e6, 1e6)
-        self._r_max = _check_range("r_max", r_max, self._r_min, 1e6, lo_open=True)
-        self._dr = _check_range("dr", dr, 0, self._r_max - self._r_min, lo_open=True)
-        self._kernel = _check_choice("kernel", kernel, KERNELS)
-        self._kw = _check_range("kernel_width", kernel_width, 0, 1e6, lo_open=True)
-        self._norm = _check_choice("normalize", normalize, NORMALIZATIONS)
-        self._origin = _check_choice("origin", origin, ORIGINS)
-        self._distance = _check_choice("distance", distance, DISTANCES)
+        self._slice = check_range("slice_width", slice_width, 0, 2 * math.pi, lo_open=True)
+        self._dir = check_range("direction", direction, -math.pi, math.pi)
+        self._r_min = check_range("r_min", r_min, -1e6, 1e6)
+        self._r_max = check_range("r_max", r_max, self._r_min, 1e6, lo_open=True)
+        self._dr = check_range("dr", dr, 0, self._r_max - self._r_min, lo_open=True)
+        self._kernel = check_choice("kernel", kernel, KERNELS)
+        self._kw = check_range("kernel_width", kernel_width, 0, 1e6, lo_open=True)
+        self._norm = check_choice("normalize", normalize, NORMALIZATIONS)
+        self._origin = check_choice("origin", origin, ORIGINS)
+        self._distance = check_choice("distance", distance, DISTANCES)
 
     def compute(self, frames: Sequence[Frame]):
         frames = list(frames)
@@ -570,7 +572,7 @@ class SpaceTime(_Computed):
     def plot(self, ax=None, front: Front | None = None):
         """The map as an image (x: time, y: distance below the intruder); the fitted front dashed."""
         self._need()
-        fig, (a,) = _axes(ax, 1, figsize=(6, 3.6))
+        fig, (a,) = axes(ax, 1, figsize=(6, 3.6))
         t, r = self._t, self._r
         te = np.concatenate(([t[0] - 0.5 * (t[1] - t[0]) if t.size > 1 else t[0] - 0.5],
                              0.5 * (t[1:] + t[:-1]),

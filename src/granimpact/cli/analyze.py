@@ -28,12 +28,9 @@ OUT_HELP = "Folder for the plot (PNG); nothing is written without it."
 def _save(fig, out: Optional[Path], name: str) -> Optional[str]:
     if out is None:
         return None
-    from ..fileio import atomic_path
+    from .._util.plotting import save
 
-    target = Path(out) / name
-    with atomic_path(target, suffix=".png") as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
-    return str(target)
+    return str(save(fig, Path(out) / name, ("png",), dpi=120)[0])
 
 
 def _theory(path: Path, v_f: float) -> dict:
@@ -41,10 +38,10 @@ def _theory(path: Path, v_f: float) -> dict:
     if path.suffix.lower() == ".npz":
         return {}
     try:
-        from ..analysis.signals import _load_run
+        from ..io.runfile import load_run
         from ..models.propagation import collision_time
 
-        run = _load_run(path)
+        run = load_run(path)
         cfg = run.config
         k = float(cfg["contact"]["stiffness"])
         alpha = float(cfg["contact"]["alpha"])
@@ -158,9 +155,10 @@ def spacetime_cmd(
         summary.update({"L_d": None, "L_d_err": None, "decay_error": str(exc)})
     summary.update(_theory(Path(run), summary["v_f_lab"]))
     if out is not None:
-        from ..analysis.signals import _axes
+        from .._util.plotting import new_figure
 
-        fig, (a1, a2) = _axes(None, 2, figsize=(11, 3.8))
+        fig = new_figure(figsize=(11, 3.8))
+        a1, a2 = fig.subplots(1, 2)
         st.plot(a1, front=front)
         if summary.get("L_d") is not None:
             st.decay(None, r_range, intensity, baseline).plot(a2)

@@ -212,8 +212,8 @@ def register(app: typer.Typer) -> None:
         """The main job in one command: a bed, an impact at v0 = 0.7 d/tau_c, and plots of
         z(t) and of the bed coloured by force magnitude, written to --out."""
         from ..dem.impact import run_impact
-        from ..dem.runfile import load_run
-        from ..plots import plot_depth, plot_grains, save
+        from ..io.runfile import load_run
+        from .._util.plotting import plot_depth, plot_grains, save
 
         flags = dict(model=model, v0=0.7, threads=threads, snapshot_every=5.0)
         if quick:

@@ -49,7 +49,7 @@ def predict(
     """
     import numpy as np
 
-    from ..analysis.trajectories import UNIT_LABELS
+    from ..analysis.poncelet_fit import UNIT_LABELS
     from ..fileio import atomic_path
     from ..models.poncelet import PonceletLaw
 
@@ -131,7 +131,7 @@ def fit(
     n_trajectories, mass, g, smoothing, methods (acceleration, energy, global: f0, k, b and *_err;
     stop_depth: a, b_prime, c, h_eff, f0_eff), skipped, out_dir, files.
     """
-    from ..analysis.trajectories import Smoothing, fit_all, load_trajectories
+    from ..analysis.poncelet_fit import Smoothing, fit_all, load_trajectories
     from ..errors import InputError
 
     u = _unit_name(units)

@@ -52,7 +52,7 @@ def circle(
     as_json: JsonOpt = False,
 ):
     """Circular intruder: I = 2D/3 (m), no torque (J = 0)."""
-    from ..models.shapes import Circle
+    from ..models.collisional.shapes import Circle
 
     _report(Circle(diameter, mass=mass), B0, h_inf, True, approximation, as_json,
             {"diameter": diameter})
@@ -71,7 +71,7 @@ def ogive(
     as_json: JsonOpt = False,
 ):
     """Ogive: half-ellipse nose on a rectangular tail."""
-    from ..models.shapes import Ogive
+    from ..models.collisional.shapes import Ogive
 
     _report(Ogive(aspect, width, tail, mass=mass), B0, h_inf, True, approximation, as_json,
             {"aspect": aspect, "width": width, "tail": tail})
@@ -96,7 +96,7 @@ def triangle(
     as_json: JsonOpt = False,
 ):
     """Triangular nose on a rectangular tail: I = W/(1+s^2), plus the tip term."""
-    from ..models.shapes import Triangle
+    from ..models.collisional.shapes import Triangle
 
     shape = Triangle(slope, width, tail=tail, area=area, tip_radius=tip_radius, mass=mass)
     _report(shape, B0, h_inf, tip, approximation, as_json,
@@ -140,7 +140,7 @@ def series(
 ):
     """Table and plots of a shape series (h0 vs I, h0 vs s, lambda_+ vs s, shapes to scale)."""
     from ..errors import InputError
-    from ..models.shape_series import paper_series
+    from ..models.collisional.series import paper_series
 
     if name != "paper":
         raise InputError(f"name: unknown series {name!r}; allowed: 'paper'")

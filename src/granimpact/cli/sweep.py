@@ -47,6 +47,7 @@ def register(app: typer.Typer) -> None:
         killed, pending, wall_s, interrupted.
         """
         from ..sweep import parse_spec, run_sweep
+        from .common import RichSweepProgress
 
         sp = parse_spec(spec)
         if dry_run:
@@ -60,7 +61,8 @@ def register(app: typer.Typer) -> None:
             return
         try:
             outcome = run_sweep(sp, out, scheduler=scheduler, workers=workers, threads=threads,
-                                retries=retries, retry_failed=retry_failed, cache_dir=cache_dir)
+                                retries=retries, retry_failed=retry_failed, cache_dir=cache_dir,
+                                progress=RichSweepProgress())
         except KeyboardInterrupt:
             console.print("[yellow]interrupted: finished runs are kept; run the same command "
                           "again to resume")
@@ -99,11 +101,18 @@ def register(app: typer.Typer) -> None:
         runs, ok, failed, wall_s, run_wall_s, checks (list of name, statement, passed,
         detail, informational), all_passed.
         """
-        from ..reproduce import reproduce
+        from ..errors import InputError
+        from ..studies.impacts import reproduce
+        from .common import RichSweepProgress
 
+        if name == "propagation" and (scheduler or workers or vary != "x"):
+            # its runner is serial (one numba process, dense snapshots): refuse, never ignore
+            raise InputError("reproduce propagation: --scheduler, --workers and --vary are not "
+                             "supported for this study (it runs serially; --repeats sets the "
+                             "bed seeds per material)")
         try:
-            if name == "propagation":  # its own runner: front tracking needs dense snapshots
-                from ..reproduce_propagation import run_propagation
+            if name == "propagation":
+                from ..studies.propagation import run_propagation
 
                 summary = run_propagation(out or Path("reproduce") / f"propagation{'-quick' if quick else ''}",
                                           quick=quick, seeds=repeats, threads=threads or 1,
@@ -112,7 +121,7 @@ def register(app: typer.Typer) -> None:
             else:
                 summary = reproduce(name, out, quick=quick, repeats=repeats, vary=vary,
                                     scheduler=scheduler, workers=workers, threads=threads,
-                                    cache_dir=cache_dir)
+                                    cache_dir=cache_dir, progress=RichSweepProgress())
         except KeyboardInterrupt:
             console.print("[yellow]interrupted: finished runs are kept; run the same command "
                           "again to resume")

@@ -16,7 +16,7 @@ from ..fileio import atomic_path
 from ..units import UnitSystem
 from .bed import Bed, prepare_bed
 from .contact import GRAIN, INTRUDER
-from .runfile import SERIES_COLUMNS, RunWriter
+from ..io.runfile import SERIES_COLUMNS, RunWriter
 from .simulation import Simulation
 from .state import State
 

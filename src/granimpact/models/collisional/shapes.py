@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import integrate, optimize
 
-from ..errors import InputError
+from ...errors import InputError
 
 #: Areal density of the paper's bronze sheet: 8.91 g/cm^3 x 0.23 cm, in kg/m^2.
 BRONZE_AREAL_DENSITY = 8910.0 * 0.0023
@@ -373,14 +373,6 @@ class Shape:
         return {"shape": self.name, "area": self.area, "mass": self.mass,
                 "areal_density": self.areal_density, "inertia": self.inertia,
                 "width": self.width}
-
-    def poncelet_law(self, f0: float = 0.0, k: float = 0.0, mass=None, g: float = 9.81,
-                     B0: float | None = None, tip: bool = True, model=None):
-        """Poncelet law f = f0 + k z (N), h = h0 of this shape (kg/m); see
-        :func:`granimpact.models.collisional.poncelet_law`."""
-        from .collisional import poncelet_law
-
-        return poncelet_law(self, f0=f0, k=k, mass=mass, g=g, B0=B0, tip=tip, model=model)
 
 
 class Circle(Shape):

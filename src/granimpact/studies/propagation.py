@@ -73,14 +73,15 @@ from typing import Callable, Sequence
 import numpy as np
 import pandas as pd
 
-from .config import ImpactConfig
-from .errors import InputError
-from .fileio import atomic_path, write_text_atomic
-from .models.propagation import (C, CONVENTIONS, FRONT_PREFACTOR, collision_time,
+from ..config import ImpactConfig
+from ..errors import InputError
+from .._util.plotting import new_figure, save
+from ..fileio import atomic_path, write_text_atomic
+from ..models.propagation import (C, CONVENTIONS, FRONT_PREFACTOR, collision_time,
                                  front_speed_exponent, max_overlap, stiffness_for_m_prime,
                                  v_b_dem)
-from .reproduce import Check
-from .sweep import apply_params
+from .impacts import Check
+from ..sweep import apply_params
 
 ALPHA = 1.4
 K_N = 4000.0
@@ -459,7 +460,7 @@ def plan(size: str = "quick", seeds: int = 1, materials: Sequence[str] | None = 
 def run_frames(run, quantity: str = "force"):
     """Frames of a run with strictly increasing times (snapshots taken before first contact all
     carry t = 0; the first of them is kept as the baseline)."""
-    from .analysis.spacetime import frames_from_run
+    from ..analysis.spacetime import frames_from_run
 
     frames = frames_from_run(run, quantity)
     keep = [frames[0]]
@@ -473,7 +474,7 @@ def dynamic_frames(frames):
     """The same frames with each grain's value minus its value in the first frame (the static
     gravity load before impact): the force the impact added. Grains keep their order in every
     snapshot, so the subtraction is per grain."""
-    from .analysis.spacetime import Frame
+    from ..analysis.spacetime import Frame
 
     base = frames[0].value
     return [Frame(f.t, f.pos, f.value - base, f.intruder_pos, f.intruder_radius, f.width)
@@ -489,9 +490,9 @@ def analyse_run(path, r_fit_max: float | None = None, p_threshold: float = P_THR
                 front_threshold: float = 0.5, kernel_width: float = 1.0) -> dict:
     """v_f (lab frame), its co-moving estimate, P, P_bed, L_d and the theory numbers of a run
     file with dense snapshots (see the module docstring). Units: d, tau_c."""
-    from .analysis.network import Participation
-    from .analysis.spacetime import SpaceTime
-    from .dem.runfile import load_run
+    from ..analysis.network import Participation
+    from ..analysis.spacetime import SpaceTime
+    from ..io.runfile import load_run
 
     run = load_run(path)
     c = run.config
@@ -561,7 +562,7 @@ def _same_config(path: Path, cfg: ImpactConfig) -> bool:
     if not path.exists():
         return False
     try:
-        from .dem.runfile import load_run
+        from ..io.runfile import load_run
 
         stored = load_run(path).config
     except (InputError, OSError, KeyError, ValueError):
@@ -596,8 +597,8 @@ def run_propagation(out: Path, quick: bool = False, seeds: int | None = None,
     Returns a summary dict: size, out, files, runs (the table as records), checks, all_passed,
     constants (v_f t_c/d below M' = 0.4 in every convention), wall_s.
     """
-    from .dem.bed import prepare_bed
-    from .dem.impact import run_impact
+    from ..dem.bed import prepare_bed
+    from ..dem.impact import run_impact
 
     t_start = time.perf_counter()
     size = _size(size, quick)
@@ -695,20 +696,8 @@ def showcase(table: pd.DataFrame, targets=(0.1, 0.3, 0.6)) -> dict:
 
 
 # -- figures and report -------------------------------------------------------------------------
-def _fig(figsize):
-    from matplotlib.figure import Figure
-
-    return Figure(figsize=figsize, layout="constrained")
-
-
 def _save(fig, base: Path) -> dict:
-    paths = {}
-    for fmt in ("png", "pdf"):
-        target = base.with_suffix("." + fmt)
-        with atomic_path(target, suffix="." + fmt) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=150)
-        paths[fmt] = str(target)
-    return paths
+    return {p.suffix[1:]: str(p) for p in save(fig, base, ("png", "pdf"), dpi=150)}
 
 
 _MARK = {"hard": ("s", "tab:blue"), "medium": ("^", "tab:green"), "soft": ("o", "tab:red")}
@@ -720,7 +709,7 @@ def _style(mat):
 
 def plot_m_prime(table: pd.DataFrame):
     """Fig. M-prime-scaling: (a) v_f/(d/t_c) against M', (b) P against M'."""
-    fig = _fig((10, 4))
+    fig = new_figure((10, 4))
     a, b = fig.subplots(1, 2)
     t = _ok(table, "vf_tc", "m_prime")
     for mat, g in t.groupby("material", sort=False):
@@ -753,7 +742,7 @@ def plot_m_prime(table: pd.DataFrame):
 def plot_scaling(table: pd.DataFrame):
     """Fig. spacetime-plots (d, e): v_f against v0 per material, and v_f/v_b against v0/v_b with
     the (alpha-1)/(alpha+1) power law (prefactor from the M' < 0.4 runs)."""
-    fig = _fig((10, 4))
+    fig = new_figure((10, 4))
     a, b = fig.subplots(1, 2)
     t = _ok(table, "v_f", "v0")
     ex = front_speed_exponent(ALPHA)
@@ -787,10 +776,10 @@ def plot_scaling(table: pd.DataFrame):
 
 def plot_spacetime(out: Path, table: pd.DataFrame, show: dict):
     """Fig. spacetime-plots (a-c): lab-frame space-time maps of the showcase runs, front dashed."""
-    from .analysis.spacetime import SpaceTime
-    from .dem.runfile import load_run
+    from ..analysis.spacetime import SpaceTime
+    from ..io.runfile import load_run
 
-    fig = _fig((12, 3.6))
+    fig = new_figure((12, 3.6))
     axes = fig.subplots(1, max(1, len(show)))
     axes = np.atleast_1d(axes)
     for ax, (m, idx) in zip(axes, show.items()):
@@ -820,10 +809,10 @@ def plot_snapshots(out: Path, table: pd.DataFrame, show: dict):
     """Fig. vary-M: grains coloured by the force sum the impact added (minus the static load at
     first contact), over F_c, when the front is 60 % down the fitted range, for low, medium and
     high M'."""
-    from .dem.runfile import load_run
-    from .plots import plot_grains
+    from ..io.runfile import load_run
+    from .._util.plotting import plot_grains
 
-    fig = _fig((12, 4.2))
+    fig = new_figure((12, 4.2))
     axes = np.atleast_1d(fig.subplots(1, max(1, len(show))))
     for ax, (m, idx) in zip(axes, show.items()):
         r = table.loc[idx]
@@ -962,7 +951,7 @@ def pulse_decay_lengths(st, t_force, force, tau_d: float, v_f: float, r_range,
     error)."""
     from scipy.signal import find_peaks
 
-    from .analysis.spacetime import fit_decay
+    from ..analysis.spacetime import fit_decay
 
     t, r, field = st.t, st.r, st.field
     t_force, force = np.asarray(t_force, float), np.asarray(force, float)
@@ -1014,9 +1003,9 @@ def fluctuation_statistics(runs: Sequence, out=None, tail_min: float = 1.0, orde
     when given. Returns a dict with the pooled summary, the per-v0 table (records), the per-run
     table and the checks. Units: tau_c, d.
     """
-    from .analysis.signals import ForceFluctuations, force_signal
-    from .analysis.spacetime import SpaceTime
-    from .dem.runfile import load_run
+    from ..analysis.signals import ForceFluctuations, force_signal
+    from ..analysis.spacetime import SpaceTime
+    from ..io.runfile import load_run
 
     paths = [Path(p) for p in runs]
     if not paths:
@@ -1117,7 +1106,7 @@ def fluctuation_statistics(runs: Sequence, out=None, tail_min: float = 1.0, orde
             table.to_csv(tmp, index=False, float_format="%.6g")
         with atomic_path(out / "fluctuations-by-v0.csv") as tmp:
             gt.to_csv(tmp, index=False, float_format="%.6g")
-        fig = _fig((12, 3.6))
+        fig = new_figure((12, 3.6))
         allf.plot(fig.subplots(1, 3))
         result["figure"] = _save(fig, out / "fluctuations")["png"]
         lines = ["# Force fluctuations, τ_d, P(η) and L_d", "",
@@ -1153,7 +1142,7 @@ def make_fluctuation_runs(out, speeds=(0.3, 0.7, 1.0), t_max: float = 30.0,
     """Short impacts with dense snapshots on the default bed (6000 grains, alpha = 1), for L_d
     and v_f when the available runs have sparse snapshots. Existing files of the same config
     are reused."""
-    from .dem.impact import run_impact
+    from ..dem.impact import run_impact
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def _figure(figsize):
+def new_figure(figsize=(6.0, 4.5)):
+    """A matplotlib Figure with constrained layout, not registered with pyplot (so library code
+    never picks a backend or leaks open figures)."""
     from matplotlib.figure import Figure
 
     return Figure(figsize=figsize, layout="constrained")
@@ -13,7 +15,7 @@ def _figure(figsize):
 
 def plot_depth(results, ax=None, labels=None):
     """z(t) curves of one or more impacts (ImpactResult, Run or DataFrame with t, z)."""
-    fig = ax.figure if ax is not None else _figure((5.5, 3.8))
+    fig = ax.figure if ax is not None else new_figure((5.5, 3.8))
     ax = ax or fig.add_subplot()
     for k, r in enumerate(results):
         s = getattr(r, "series", r)
@@ -35,7 +37,7 @@ def plot_grains(pos, radius, kind, value=None, width=None, ax=None, cmap="infern
     from matplotlib.collections import EllipseCollection
     from matplotlib.colors import Normalize
 
-    fig = ax.figure if ax is not None else _figure((8, 5))
+    fig = ax.figure if ax is not None else new_figure((8, 5))
     ax = ax or fig.add_subplot()
     pos, radius, kind = np.asarray(pos), np.asarray(radius), np.asarray(kind)
     grains = kind == 0
@@ -72,17 +74,21 @@ def plot_grains(pos, radius, kind, value=None, width=None, ax=None, cmap="infern
     return fig
 
 
-def save(fig, path, formats=("png",), dpi=150) -> list:
-    """Save ``fig`` atomically in each format; returns the paths written."""
+def save(fig, path, formats=("png",), dpi: float | None = 150) -> list:
+    """Save ``fig`` atomically as ``path`` with each suffix of ``formats``; returns the paths
+    written. ``dpi`` None keeps the figure's own resolution. The one figure-saving routine."""
     from pathlib import Path
 
-    from .fileio import atomic_path
+    from ..fileio import atomic_path
 
     out = []
     path = Path(path)
     for fmt in formats:
         target = path.with_suffix("." + fmt)
         with atomic_path(target, suffix="." + fmt) as tmp:
-            fig.savefig(tmp, dpi=dpi, format=fmt)
+            if dpi is None:
+                fig.savefig(tmp, format=fmt)
+            else:
+                fig.savefig(tmp, dpi=dpi, format=fmt)
         out.append(target)
     return out

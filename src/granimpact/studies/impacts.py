@@ -25,10 +25,11 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from .config import ImpactConfig
-from .errors import InputError
-from .fileio import atomic_path, write_text_atomic
-from .sweep import SweepSpec, apply_params, build_jobs, run_sweep
+from ..config import ImpactConfig
+from ..errors import InputError
+from .._util.plotting import new_figure, save
+from ..fileio import atomic_path, write_text_atomic
+from ..sweep import SweepSpec, apply_params, build_jobs, run_sweep
 
 #: Impacts with v0 <= SLOW_V count as slow, v0 >= FAST_V as fast (d/tau_c).
 SLOW_V = 0.1
@@ -314,14 +315,14 @@ def study_spec(name: str, quick: bool = False, repeats: int | None = None, vary:
 
 def reproduce(name: str, out=None, quick: bool = False, repeats: int | None = None,
               vary: str = "x", scheduler: str | None = None, workers: int | None = None,
-              threads: int | None = None, cache_dir=None, show_progress: bool = True) -> dict:
+              threads: int | None = None, cache_dir=None, progress=None) -> dict:
     """Run (or resume) a study and write its figure, tables and report; returns a summary."""
     t0 = time.perf_counter()
     study, spec, conds = study_spec(name, quick, repeats, vary)
     out = Path(out) if out is not None else Path("reproduce") / spec.name
     out.mkdir(parents=True, exist_ok=True)
     outcome = run_sweep(spec, out / "sweep", scheduler=scheduler, workers=workers,
-                        threads=threads, cache_dir=cache_dir, show_progress=show_progress)
+                        threads=threads, cache_dir=cache_dir, progress=progress)
     res = outcome.results
     key_of = {j.run_id: j.name.split("_")[0] for j in spec.jobs}
     res = res.assign(condition=res["run_id"].map(key_of))
@@ -381,7 +382,7 @@ def condition_stats(res: pd.DataFrame, conds: list[Condition], study: Study) -> 
 
 def mean_curves(res, sweep_dir, conds, t_max, n: int = 801) -> pd.DataFrame:
     """z(t) of every condition on a common grid t = 0 .. t_max: mean and std over repeats."""
-    from .dem.runfile import load_run
+    from ..io.runfile import load_run
 
     t = np.linspace(0.0, t_max, n)
     cols = {"t": t}
@@ -412,12 +413,8 @@ def first_rebound(t, z, t_stop, z_stop) -> float:
 
 
 def plot_study(study, conds, curves, stats, cfg: ImpactConfig, quick=False):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.0, 4.2), constrained_layout=True)
+    fig = new_figure(figsize=(6.0, 4.2))
+    ax = fig.add_subplot()
     t = curves["t"].to_numpy()
     for c in conds:
         if f"{c.key}:mean" not in curves:
@@ -453,16 +450,10 @@ def plot_study(study, conds, curves, stats, cfg: ImpactConfig, quick=False):
 
 def write_outputs(out: Path, study, spec, conds, stats, curves, checks, res, wall_s, quick,
                   vary, timing=()) -> dict:
-    import matplotlib.pyplot as plt
-
     name = study.name
     fig = plot_study(study, conds, curves, stats, spec.base, quick)
-    png, pdf = out / f"{name}.png", out / f"{name}.pdf"
-    with atomic_path(png, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=150, format="png")
-    with atomic_path(pdf, suffix=".pdf") as tmp:
-        fig.savefig(tmp, format="pdf")
-    plt.close(fig)
+    (png,) = save(fig, out / name, ("png",), dpi=150)
+    (pdf,) = save(fig, out / name, ("pdf",), dpi=None)
     table, ctable = out / f"{name}.csv", out / f"{name}-curves.csv"
     with atomic_path(table) as tmp:
         stats.to_csv(tmp)

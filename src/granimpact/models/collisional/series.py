@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
-from .collisional import CollisionalModel, critical_slope, fit_B0
+from ...errors import InputError
+from .fit import fit_B0
+from .model import CollisionalModel, critical_slope
 from .shapes import PAPER_TIP_RADIUS, Circle, Ogive, Triangle
 
 CIRCLE_DIAMETERS = (0.0635, 0.1016, 0.127, 0.2032)
@@ -162,12 +163,8 @@ class SeriesResult:
 
     def write(self, out) -> list[Path]:
         """Write series.csv, series.json and the plots into folder ``out`` atomically."""
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        from ..fileio import atomic_path
+        from ..._util.plotting import save
+        from ...fileio import atomic_path
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -176,17 +173,13 @@ class SeriesResult:
             self.table().to_csv(tmp, index=False)
         written.append(out / "series.csv")
         with atomic_path(out / "series.json") as tmp:
-            from ..cli.common import _clean
+            from ..._util.jsonable import jsonable
 
-            tmp.write_text(json.dumps(_clean(self.summary()), indent=1))
+            tmp.write_text(json.dumps(jsonable(self.summary()), indent=1))
         written.append(out / "series.json")
         for name, fn in (("h0_vs_I", self.plot_h0_vs_I), ("h0_vs_s", self.plot_h0_vs_s),
                          ("lambda_vs_s", self.plot_lambda_vs_s), ("shapes", self.plot_shapes)):
-            fig = fn()
-            with atomic_path(out / f"{name}.png", suffix=".png") as tmp:
-                fig.savefig(tmp, dpi=110, format="png")
-            plt.close(fig)
-            written.append(out / f"{name}.png")
+            written += save(fn(), out / name, ("png",), dpi=110)
         return written
 
 

@@ -1,0 +1,1 @@
+"""Files: run files, bed files and checkpoints (HDF5 through h5py; nothing here loads numba)."""
