@@ -52,6 +52,7 @@ from scipy.integrate import solve_ivp
 
 from granimpact.config import ContactConfig
 from granimpact.dem import Simulation, State
+from granimpact.dem.writers import Callback
 from granimpact.models.propagation import C, collision_time
 
 N = 60                 # grains in the chain
@@ -82,7 +83,7 @@ def strike_chain(alpha: float, v0: float, dt: float, duration: float, k: float =
         forces.append(f)
 
     record(sim)
-    sim.run(int(round(duration / dt)), every=1, callback=record)
+    sim.run(int(round(duration / dt)), [Callback(record, 1)])
     return np.array(times), np.array(forces)
 
 

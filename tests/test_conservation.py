@@ -19,6 +19,7 @@ import pytest
 
 from granimpact.config import ContactConfig
 from granimpact.dem import Simulation, State
+from granimpact.dem.writers import Callback
 
 ELASTIC = ContactConfig(grain=dict(e=1.0, mu=0.0), wall=dict(e=1.0, mu=0.0))
 T_TOTAL = 200.0  # tau_c: 10^4 steps of 0.02
@@ -61,7 +62,7 @@ def energy_history(dt, seed=3, walls=True, every_time=0.2):
         energies.append(e["e_kin"] + e["e_el"] + e["e_pot"])
 
     record(sim)
-    sim.run(int(round(T_TOTAL / dt)), every=max(1, int(round(every_time / dt))), callback=record)
+    sim.run(int(round(T_TOTAL / dt)), [Callback(record, max(1, int(round(every_time / dt))))])
     e = np.array(energies)
     return float(np.max(np.abs(e / e[0] - 1))), sim
 
@@ -97,7 +98,7 @@ def test_momentum_conserved_without_walls(friction):
         p = s.state.mass @ s.state.vel
         worst[0] = max(worst[0], float(np.abs(p - p0).max()))
 
-    sim.run(10_000, every=10, callback=check)
+    sim.run(10_000, [Callback(check, 10)])
     assert worst[0] < 1e-13 * scale, f"momentum changed by {worst[0]:.3g}"
 
 

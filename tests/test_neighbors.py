@@ -14,6 +14,7 @@ import pytest
 
 from granimpact.config import ContactConfig
 from granimpact.dem import Simulation, State
+from granimpact.dem.writers import Callback
 
 from reference_dem import lattice_system
 
@@ -33,7 +34,7 @@ def simulate(nsteps=NSTEPS, callback=None, every=0, chunks=1, **kw):
     kw.setdefault("threads", 1)
     sim = Simulation(make_state(), CFG, dt=0.02, gravity=0.02, **kw)
     for _ in range(chunks):
-        sim.run(nsteps // chunks, every=every, callback=callback)
+        sim.run(nsteps // chunks, [Callback(callback, every)] if callback else ())
     return sim
 
 

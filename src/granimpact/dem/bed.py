@@ -19,7 +19,7 @@ import numpy as np
 
 from ..config import BedConfig, ContactConfig, ImpactConfig
 from ..fileio import atomic_path
-from .contact import GRAIN, WALL, ContactTable
+from .contact import GRAIN, WALL
 from .simulation import Simulation
 from .state import State
 
@@ -168,7 +168,7 @@ def settle(state: State, bed: BedConfig, contact: ContactConfig, dt: float = 0.0
     ke_drag = ke
     t_drag = state.time
     sim.drag = 0.0
-    sim.table = ContactTable(contact)  # the material's own friction from here on
+    sim.set_contact(contact)  # the material's own friction from here on
     nrelax = int(round(bed.relax_time / dt))
     while nrelax > 0:
         k = min(chunk, nrelax)

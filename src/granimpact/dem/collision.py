@@ -65,8 +65,9 @@ def binary_collision(contact: ContactConfig, pair: str = "grain", speed: float =
     max_steps = int(max_contact / dt)
     for _ in range(max_steps):
         sim.run(1)
-        if sim.clist.n_pairs:
-            fn, ft = sim.clist.fpair[0, 2], sim.clist.fpair[0, 3]
+        fp = sim.pair_forces()
+        if len(fp):
+            fn, ft = fp[0, 2], fp[0, 3]
             jn += fn * dt
             jn_abs += abs(fn) * dt
             jt += ft * dt

@@ -12,12 +12,13 @@ import pandas as pd
 
 from ..config import ImpactConfig
 from ..errors import SimulationBlowup
-from ..fileio import atomic_path
 from ..units import UnitSystem
 from .bed import Bed, prepare_bed
 from .contact import GRAIN, INTRUDER
 from ..io.runfile import SERIES_COLUMNS, RunWriter
 from .simulation import Simulation
+from .writers import (CheckpointWriter, ImpactRecorder, Periodic, SnapshotWriter, StopAfterContact,
+                      StopAtRest, StopWithoutContact, TimeInterval, series_arrays)
 from .state import State
 
 
@@ -28,6 +29,11 @@ class ImpactResult:
     summary: dict
     series: pd.DataFrame
     path: Path | None = None
+    stop_reason: str | None = None  #: 't_max', 'rest' or 'no_contact'
+
+    def to_frame(self) -> pd.DataFrame:
+        """The intruder time series (one row per recorded step; columns as in the run file)."""
+        return self.series
 
     def plot(self, ax=None):
         """z(t): depth of the intruder's lowest point below the surface against time."""
@@ -113,64 +119,35 @@ def run_impact(cfg: ImpactConfig, out=None, bed: Bed | None = None, cache_dir=No
                            state.kind, box)
     ckpt_path = out.with_suffix(".checkpoint.h5") if out is not None else None
 
-    rows: list[tuple] = []
-    st = {"t_contact": None, "y_ref": None, "rest_since": None, "next_snap": 0.0,
-          "next_ckpt": 0.0, "last_good": None}
-
-    def snapshot():
-        ct = sim.contacts()
-        load, stress = sim.body_loads(ct)
-        writer.snapshot(state.time, sim.steps, state.pos, state.vel, state.omega, load, stress, ct)
-
-    def record(sim_):
-        t = state.time
-        f = state.force[idx]
-        y_low = state.pos[idx, 1] - R
-        if st["t_contact"] is None and (f[0] != 0.0 or f[1] != 0.0):
-            st["t_contact"], st["y_ref"] = t, y_low
-        e = sim_.energies()
-        v = state.vel[idx]
-        rows.append((t, y_low, -v[1], sim.gravity - f[1] / m_i, state.pos[idx, 0], state.pos[idx, 1],
-                     v[0], v[1], state.omega[idx], state.theta[idx], f[0], f[1], state.torque[idx],
-                     e["e_kin"], e["e_el"], e["e_pot"], e0 - (e["e_kin"] + e["e_el"] + e["e_pot"])))
-        if writer is not None and t >= st["next_snap"] - 1e-9:
-            snapshot()
-            st["next_snap"] += rc.snapshot_every
-        if t >= st["next_ckpt"] - 1e-9:
-            sim_.check_health()
-            st["last_good"] = _checkpoint_arrays(sim_)
-            if ckpt_path is not None:
-                _write_checkpoint(ckpt_path, st["last_good"], cfg)
-            st["next_ckpt"] += rc.checkpoint_every
-        tc = st["t_contact"]
-        if tc is None:
-            return t > rc.t_contact_max
-        if rc.stop_at_rest:
-            if math.hypot(*v) < rc.rest_speed:
-                st["rest_since"] = st["rest_since"] if st["rest_since"] is not None else t
-                if t - st["rest_since"] >= rc.rest_time:
-                    return True
-            else:
-                st["rest_since"] = None
-        return t - tc >= rc.t_max - 0.5 * rc.dt
+    every = Periodic(rc.record_every)
+    recorder = ImpactRecorder(idx, R, m_i, e0, every)
+    checkpoints = CheckpointWriter(ckpt_path, cfg.model_dump_json(),
+                                   TimeInterval(rc.checkpoint_every, Periodic(rc.record_every)))
+    writers = [recorder]
+    if writer is not None:
+        snapshots = SnapshotWriter(writer, TimeInterval(rc.snapshot_every, Periodic(rc.record_every)))
+        writers.append(snapshots)
+    writers.append(checkpoints)
+    stops = [StopWithoutContact(recorder, rc.t_contact_max)]
+    if rc.stop_at_rest:
+        stops.append(StopAtRest(recorder, rc.rest_speed, rc.rest_time))
+    stops.append(StopAfterContact(recorder, rc.t_max, rc.dt))
 
     wall0 = time.perf_counter()
     chunk = max(rc.record_every, int(round(5.0 / rc.dt)) // rc.record_every * rc.record_every)
     expected = (rc.t_max + 2 * ic.gap / max(ic.v0, 1e-3)) / rc.dt
     try:
-        record(sim)  # the launch state
-        stop = False
-        while not stop:
-            before = len(rows)
-            sim.run(chunk, every=rc.record_every, callback=record)
-            stop = (len(rows) - before) < chunk // rc.record_every
+        sim.fire(writers)  # the launch state (no stop is decided before the first step)
+        stop = None
+        while stop is None:
+            stop = sim.run(chunk, writers, stops)
             if progress:
                 progress(min(1.0, sim.steps / expected))
     except SimulationBlowup as exc:
         if writer is not None:
             writer.abort(exc)
-        if ckpt_path is not None and st["last_good"] is not None:
-            _write_checkpoint(ckpt_path, st["last_good"], cfg)
+        if ckpt_path is not None and checkpoints.last_good is not None:
+            checkpoints.save()
             raise SimulationBlowup(f"{exc}; last good checkpoint kept in {ckpt_path}") from None
         raise
     except BaseException as exc:
@@ -179,22 +156,21 @@ def run_impact(cfg: ImpactConfig, out=None, bed: Bed | None = None, cache_dir=No
         raise
     wall = time.perf_counter() - wall0
 
-    arr = np.array(rows)
-    series = {k: arr[:, n] for n, k in enumerate(SERIES_COLUMNS)}
-    tc = st["t_contact"] if st["t_contact"] is not None else math.nan
-    y_ref = st["y_ref"] if st["y_ref"] is not None else surface
+    series = series_arrays(recorder.rows, SERIES_COLUMNS)
+    tc = recorder.t_contact if recorder.t_contact is not None else math.nan
+    y_ref = recorder.y_ref if recorder.y_ref is not None else surface
     series["t"] = series["t"] - tc
     series["z"] = y_ref - series["z"]
     summary = _summary(series, sim, wall, cfg, bed, tc, m_i, surface)
     if writer is not None:
-        snapshot()  # the final state
+        snapshots.write(sim)  # the final state
         timing = {k: summary[k] for k in ("wall_s", "particle_steps_per_s", "threads")}
         writer.close(series, {k: v for k, v in summary.items() if k not in timing},
                      csv=csv, t_offset=tc if not math.isnan(tc) else 0.0, timing=timing)
         if ckpt_path is not None:
             ckpt_path.unlink(missing_ok=True)
     frame = pd.DataFrame(series)
-    return ImpactResult(summary, frame, out)
+    return ImpactResult(summary, frame, out, stop_reason=stop)
 
 
 def _summary(series, sim, wall, cfg, bed, tc, m_i, surface) -> dict:
@@ -218,26 +194,3 @@ def _summary(series, sim, wall, cfg, bed, tc, m_i, surface) -> dict:
         "neighbor_builds": sim.clist.builds, "bed_key": bed.key, "status": "ok",
         "contacted": not math.isnan(tc),
     }
-
-
-def _checkpoint_arrays(sim) -> dict:
-    s, c = sim.state, sim.clist
-    return {"pos": s.pos.copy(), "vel": s.vel.copy(), "omega": s.omega.copy(),
-            "theta": s.theta.copy(), "radius": s.radius.copy(), "mass": s.mass.copy(),
-            "kind": s.kind.copy(), "force": s.force.copy(), "torque": s.torque.copy(),
-            "start": c.start.copy(), "j": c.j.copy(), "spring": c.spring.copy(),
-            "time": s.time, "steps": sim.steps, "width": s.width}
-
-
-def _write_checkpoint(path: Path, arrays: dict, cfg: ImpactConfig) -> None:
-    import h5py
-
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        f.attrs["format"] = "granimpact-checkpoint"
-        f.attrs["config"] = cfg.model_dump_json()
-        g = f.create_group("checkpoint")
-        for k, v in arrays.items():
-            if isinstance(v, np.ndarray):
-                g.create_dataset(k, data=v, track_times=False)
-            else:
-                g.attrs[k] = v

@@ -1,10 +1,13 @@
 """The time-stepping driver: a state, a contact law, neighbour search and the kernels.
 
 `Simulation` knows nothing about beds or intruders; callers (bed settling, impacts, the
-collision check) drive it with `run(nsteps, every, callback)`.
+collision check) drive it with `run(nsteps, writers, stops)`: writers and stop conditions with
+triggers (`granimpact.dem.writers`); `run` returns why it stopped.
 """
 
 from __future__ import annotations
+
+from typing import Sequence
 
 import numba
 import numpy as np
@@ -91,16 +94,28 @@ class Simulation:
             return self.steps % self.rebuild_every == 0
         return moved > 0
 
+    def set_contact(self, contact: ContactConfig) -> None:
+        """Use the contact law of ``contact`` from the next step on (e.g. a bed settled with
+        extra friction gets the material's own friction back)."""
+        self.contact = contact
+        self.table = ContactTable(contact)
+
     # -- stepping -----------------------------------------------------------------------
-    def run(self, nsteps: int, every: int = 0, callback=None) -> None:
-        """Advance ``nsteps``; after each step that is a multiple of ``every`` call
-        ``callback(self)`` with the elastic energy of that step available in ``self.epair``.
-        The callback may return True to stop early."""
+    def run(self, nsteps: int, writers: Sequence = (), stops: Sequence = ()) -> str | None:
+        """Advance up to ``nsteps`` steps; returns the reason of the stop condition that ended
+        the run early, or None when all ``nsteps`` were done.
+
+        ``writers`` have ``trigger(step, time)`` and ``write(sim)``; ``stops`` have ``trigger``
+        and ``check(sim) -> reason or None`` (see `granimpact.dem.writers`). On a step where
+        any of them fires, the elastic energy of that step is computed (``self.epair``) before
+        they are called: writers first, then the stop conditions.
+        """
         s = self.state
         # A pair is missed only if its two bodies together moved more than its skin: small
         # bodies may move skin/2 each, a large body skin_big - skin/2.
         thr2 = (0.5 * self.search.skin) ** 2
         thr2_big = (self.search.skin_big - 0.5 * self.search.skin) ** 2
+        actions = bool(writers) or bool(stops)
         for _ in range(int(nsteps)):
             moved = kernels.kick_drift(s.pos, s.vel, s.omega, s.theta, self.inv_mass,
                                        self.inv_inertia, s.kind, s.force, s.torque,
@@ -110,12 +125,35 @@ class Simulation:
             s.time = self.t_start + self.steps * self.dt
             if self._needs_rebuild(moved):
                 self._rebuild()
-            want = bool(every) and self.steps % every == 0
-            self._forces(want, 0.5 * self.dt)
+            if actions:
+                fw = [w for w in writers if w.trigger(self.steps, s.time)]
+                fs = [c for c in stops if c.trigger(self.steps, s.time)]
+            else:
+                fw = fs = ()
+            self._forces(bool(fw or fs), 0.5 * self.dt)
             if self.check_every and self.steps % self.check_every == 0:
                 self.check_health()
-            if want and callback is not None and callback(self):
-                return
+            reason = self._act(fw, fs)
+            if reason is not None:
+                return reason
+        return None
+
+    def fire(self, writers: Sequence = (), stops: Sequence = ()) -> str | None:
+        """Call the writers and stop conditions whose triggers fire at the current step (e.g.
+        to record the launch state before the first step); returns a stop reason or None."""
+        s = self.state
+        fw = [w for w in writers if w.trigger(self.steps, s.time)]
+        fs = [c for c in stops if c.trigger(self.steps, s.time)]
+        return self._act(fw, fs)
+
+    def _act(self, writers, stops) -> str | None:
+        for w in writers:
+            w.write(self)
+        reason = None
+        for c in stops:
+            r = c.check(self)
+            reason = reason if reason is not None else r
+        return reason
 
     def check_health(self) -> None:
         s, c = self.state, self.clist
@@ -177,3 +215,18 @@ class Simulation:
             np.add.at(sig[:, 2], idx, -0.5 * (b[:, 0] * fb[:, 1] + b[:, 1] * fb[:, 0]))
         sig /= (np.pi * s.radius**2)[:, None]
         return load, sig
+
+    def pair_forces(self) -> np.ndarray:
+        """(n_pairs, 4) forces of the candidate pairs of the current step, one row per pair of
+        the contact list: fx, fy on the first body, normal fn and tangential ft."""
+        return self.clist.fpair[: self.clist.n_pairs]
+
+    def checkpoint_arrays(self) -> dict:
+        """Copies of everything a restart needs: state, contact list with spring history,
+        time and step count."""
+        s, c = self.state, self.clist
+        return {"pos": s.pos.copy(), "vel": s.vel.copy(), "omega": s.omega.copy(),
+                "theta": s.theta.copy(), "radius": s.radius.copy(), "mass": s.mass.copy(),
+                "kind": s.kind.copy(), "force": s.force.copy(), "torque": s.torque.copy(),
+                "start": c.start.copy(), "j": c.j.copy(), "spring": c.spring.copy(),
+                "time": s.time, "steps": self.steps, "width": s.width}

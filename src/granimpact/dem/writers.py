@@ -1,0 +1,204 @@
+"""What the driver does between steps: writers and stop conditions, each with a trigger.
+
+A trigger says on which steps an action fires (``trigger(step, time) -> bool``). On a step
+where any action fires the driver computes the elastic energy of that step first, then calls
+every firing writer (``write(sim)``) and every firing stop condition (``check(sim)``, which
+returns a reason string to stop, or None). `Simulation.run` returns the first reason.
+
+The impact writers (`ImpactRecorder`, `SnapshotWriter`, `CheckpointWriter`) and stop
+conditions (`StopAfterContact`, `StopAtRest`, `StopWithoutContact`) are composed by
+`granimpact.dem.impact.run_impact`; `Callback` and `StopWhen` wrap plain functions.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Callable, Protocol
+
+import numpy as np
+
+from ..io.checkpoint import write_checkpoint
+
+TIME_EPS = 1e-9  # tau_c: a time threshold counts as reached within round-off
+
+
+class Trigger(Protocol):
+    def __call__(self, step: int, time: float) -> bool: ...
+
+
+class Periodic:
+    """Fires on every step that is a multiple of ``period`` (step 0 included)."""
+
+    def __init__(self, period: int):
+        if int(period) < 1:
+            raise ValueError(f"trigger period must be >= 1 step, got {period}")
+        self.period = int(period)
+
+    def __call__(self, step: int, time: float) -> bool:
+        return step % self.period == 0
+
+
+class TimeInterval:
+    """Fires on the steps of ``on`` (a trigger) once ``interval`` (tau_c) has passed since the
+    last firing; the first firing is at ``start``."""
+
+    def __init__(self, interval: float, on: Trigger, start: float = 0.0):
+        self.interval = float(interval)
+        self.on = on
+        self.next = float(start)
+
+    def __call__(self, step: int, time: float) -> bool:
+        if not self.on(step, time) or time < self.next - TIME_EPS:
+            return False
+        self.next += self.interval
+        return True
+
+
+class Callback:
+    """A writer calling ``fn(sim)`` on the steps of ``trigger`` (an int: every that many)."""
+
+    def __init__(self, fn: Callable, trigger: Trigger | int = 1):
+        self.fn = fn
+        self.trigger = Periodic(trigger) if isinstance(trigger, int) else trigger
+
+    def write(self, sim) -> None:
+        self.fn(sim)
+
+
+class StopWhen:
+    """A stop condition: stop when ``fn(sim)`` is true, checked on the steps of ``trigger``."""
+
+    def __init__(self, fn: Callable, trigger: Trigger | int = 1, reason: str = "condition"):
+        self.fn, self.reason = fn, reason
+        self.trigger = Periodic(trigger) if isinstance(trigger, int) else trigger
+
+    def check(self, sim) -> str | None:
+        return self.reason if self.fn(sim) else None
+
+
+# -- the impact's writers --------------------------------------------------------------------
+class ImpactRecorder:
+    """One row of the intruder time series per firing (see `granimpact.io.runfile.SERIES_COLUMNS`);
+    notes the time of first contact (first nonzero contact force on the intruder)."""
+
+    def __init__(self, index: int, radius: float, mass: float, e0: float, trigger: Trigger):
+        self.index, self.radius, self.mass, self.e0 = index, float(radius), float(mass), e0
+        self.trigger = trigger
+        self.rows: list[tuple] = []
+        self.t_contact: float | None = None
+        self.y_ref: float | None = None
+
+    def write(self, sim) -> None:
+        s, i = sim.state, self.index
+        t = s.time
+        f = s.force[i]
+        y_low = s.pos[i, 1] - self.radius
+        if self.t_contact is None and (f[0] != 0.0 or f[1] != 0.0):
+            self.t_contact, self.y_ref = t, y_low
+        e = sim.energies()
+        v = s.vel[i]
+        self.rows.append((t, y_low, -v[1], sim.gravity - f[1] / self.mass, s.pos[i, 0], s.pos[i, 1],
+                          v[0], v[1], s.omega[i], s.theta[i], f[0], f[1], s.torque[i],
+                          e["e_kin"], e["e_el"], e["e_pot"],
+                          self.e0 - (e["e_kin"] + e["e_el"] + e["e_pot"])))
+
+    @property
+    def speed(self) -> float:
+        """Speed of the intruder in the last row (d/tau_c)."""
+        r = self.rows[-1]
+        return math.hypot(r[6], r[7])
+
+    @property
+    def time(self) -> float:
+        return self.rows[-1][0]
+
+
+class SnapshotWriter:
+    """All bodies and touching pairs into the run file (``writer.snapshot``)."""
+
+    def __init__(self, run_writer, trigger: Trigger):
+        self.out, self.trigger = run_writer, trigger
+
+    def write(self, sim) -> None:
+        s = sim.state
+        ct = sim.contacts()
+        load, stress = sim.body_loads(ct)
+        self.out.snapshot(s.time, sim.steps, s.pos, s.vel, s.omega, load, stress, ct)
+
+
+class CheckpointWriter:
+    """Checks the state's health and keeps it as the last good checkpoint, written to ``path``
+    (None: kept in memory only) so a blow-up leaves a restartable file."""
+
+    def __init__(self, path: Path | None, config_json: str, trigger: Trigger):
+        self.path, self.config_json, self.trigger = path, config_json, trigger
+        self.last_good: dict | None = None
+
+    def write(self, sim) -> None:
+        sim.check_health()
+        self.last_good = sim.checkpoint_arrays()
+        self.save()
+
+    def save(self) -> None:
+        if self.path is not None and self.last_good is not None:
+            write_checkpoint(self.path, self.last_good, self.config_json)
+
+
+# -- the impact's stop conditions --------------------------------------------------------------
+class StopWithoutContact:
+    """Stop when the intruder has not touched the bed by ``t_limit`` (tau_c)."""
+
+    reason = "no_contact"
+
+    def __init__(self, recorder: ImpactRecorder, t_limit: float):
+        self.rec, self.t_limit, self.trigger = recorder, float(t_limit), recorder.trigger
+
+    def check(self, sim) -> str | None:
+        if self.rec.t_contact is None and self.rec.time > self.t_limit:
+            return self.reason
+        return None
+
+
+class StopAtRest:
+    """Stop when the intruder has moved slower than ``speed`` (d/tau_c) for ``duration``
+    (tau_c) after first contact."""
+
+    reason = "rest"
+
+    def __init__(self, recorder: ImpactRecorder, speed: float, duration: float):
+        self.rec, self.speed, self.duration = recorder, float(speed), float(duration)
+        self.trigger = recorder.trigger
+        self.since: float | None = None
+
+    def check(self, sim) -> str | None:
+        if self.rec.t_contact is None:
+            return None
+        t = self.rec.time
+        if self.rec.speed < self.speed:
+            self.since = self.since if self.since is not None else t
+            if t - self.since >= self.duration:
+                return self.reason
+        else:
+            self.since = None
+        return None
+
+
+class StopAfterContact:
+    """Stop ``t_max`` (tau_c) after first contact (within half a step ``dt``)."""
+
+    reason = "t_max"
+
+    def __init__(self, recorder: ImpactRecorder, t_max: float, dt: float):
+        self.rec, self.t_max, self.dt, self.trigger = recorder, float(t_max), float(dt), recorder.trigger
+
+    def check(self, sim) -> str | None:
+        tc = self.rec.t_contact
+        if tc is not None and self.rec.time - tc >= self.t_max - 0.5 * self.dt:
+            return self.reason
+        return None
+
+
+def series_arrays(rows: list[tuple], columns) -> dict:
+    arr = np.array(rows)
+    return {k: arr[:, n] for n, k in enumerate(columns)}
