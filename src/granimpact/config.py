@@ -18,7 +18,7 @@ from typing import Literal, Optional
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .errors import InputError
-from .units import K_LINEAR
+from .units import K_LINEAR, gravity_dem
 
 
 class _Strict(BaseModel):
@@ -67,7 +67,8 @@ class ContactConfig(_Strict):
 
     @property
     def gravity(self) -> float:
-        return math.pi**2 / (2.0 * self.k_n)
+        """Gravity in DEM units, d/tau_c^2 (`granimpact.units.gravity_dem`)."""
+        return gravity_dem(self.k_n)
 
     def pair(self, kind: str) -> PairParams:
         if kind == "intruder":

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ..kinds import GRAIN, INTRUDER, WALL
+
 import numpy as np
 
 
@@ -40,7 +42,7 @@ def plot_grains(pos, radius, kind, value=None, width=None, ax=None, cmap="infern
     fig = ax.figure if ax is not None else new_figure((8, 5))
     ax = ax or fig.add_subplot()
     pos, radius, kind = np.asarray(pos), np.asarray(radius), np.asarray(kind)
-    grains = kind == 0
+    grains = kind == GRAIN
     d = 2 * radius
     if value is None:
         value = np.zeros(len(radius))
@@ -52,12 +54,12 @@ def plot_grains(pos, radius, kind, value=None, width=None, ax=None, cmap="infern
                            edgecolors="none")
     ec.set_array(value[grains])
     ax.add_collection(ec)
-    walls = kind == 1
+    walls = kind == WALL
     if walls.any():
         ax.add_collection(EllipseCollection(d[walls], d[walls], 0.0, units="xy",
                                             offsets=pos[walls], offset_transform=ax.transData,
                                             facecolors="0.55", edgecolors="none"))
-    intr = kind == 2
+    intr = kind == INTRUDER
     if intr.any():
         ax.add_collection(EllipseCollection(d[intr], d[intr], 0.0, units="xy",
                                             offsets=pos[intr], offset_transform=ax.transData,

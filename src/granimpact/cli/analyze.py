@@ -46,7 +46,7 @@ def _theory(path: Path, v_f: float) -> dict:
         k = float(cfg["contact"]["stiffness"])
         alpha = float(cfg["contact"]["alpha"])
         v0 = float(cfg["intruder"]["v0"])
-        tc = collision_time(k, alpha, 0.5, v0)  # two mean grains: convention 'a' of physics.md
+        tc = collision_time(k, alpha, 0.5, v0)  # two mean grains: convention 'a' 
     except Exception:  # theory is a bonus; a run without these fields still gets its map
         return {}
     return {"alpha": alpha, "stiffness": k, "v0": v0, "t_c": tc, "m_prime": v0 * tc,
@@ -86,7 +86,7 @@ def fluctuations_cmd(
     for p in runs:
         t, F = read_signal(p, component=component, until_stop=not all_times)
         ff.compute(t, F, reset=False)
-    summary = ff.summary()
+    summary = ff.summary
     summary["plot"] = _save(ff.plot(), out, "fluctuations.png")
     emit(summary, json_, title="force fluctuations")
 
@@ -144,13 +144,13 @@ def spacetime_cmd(
     r_range = (2 * kernel_width if fit_r_min is None else fit_r_min,
                r_max if fit_r_max is None else fit_r_max)
     front = st.front(front_method, threshold, baseline, r_range, min_amplitude)
-    summary = {"n_frames": len(frames), **st.config(), **front.summary()}
+    summary = {"n_frames": len(frames), **st.config(), **front.summary}
     t_fit = (float(front.t0 + r_range[0] / front.v_f), float(front.t0 + r_range[1] / front.v_f))
     u = st.intruder_speed(t_fit)
     summary["intruder_speed"] = u
     summary["v_f_lab"] = front.v_f + u if origin == "intruder" else front.v_f
     try:
-        summary.update(st.decay(None, r_range, intensity, baseline).summary())
+        summary.update(st.decay(None, r_range, intensity, baseline).summary)
     except InputError as exc:
         summary.update({"L_d": None, "L_d_err": None, "decay_error": str(exc)})
     summary.update(_theory(Path(run), summary["v_f_lab"]))
@@ -212,7 +212,7 @@ def participation_cmd(
     pa = Participation(threshold=threshold, reference=ref, slice_width=region_width, r_max=r_max,
                        min_grains=min_grains)
     pa.compute(frames, lambda t: v_f * (t - t0))
-    summary = {**pa.summary(), "v_f": v_f, "t0": t0, "front_source": source,
+    summary = {**pa.summary, "v_f": v_f, "t0": t0, "front_source": source,
                "n_frames": len(frames), "t": pa.t, "P": pa.P}
     summary["plot"] = _save(pa.plot(), out, "participation.png")
     emit(summary, json_, title="participation ratio")

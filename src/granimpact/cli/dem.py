@@ -50,10 +50,11 @@ def _progress(description: str, enabled: bool = True):
 
 
 def _bed(cfg, cache, threads, quiet=False):
-    from ..dem.bed import default_cache_dir, prepare_bed
+    from ..dem.bed import prepare_bed
+    from ..io.bedfile import bed_path, default_cache_dir
 
     cache = cache or default_cache_dir()
-    path = Path(cache) / f"bed-{cfg.bed_key()}.h5"
+    path = bed_path(cache, cfg.bed_key())
     cached = path.exists()
     with _progress("settling bed" if not cached else "loading bed", not quiet) as prog:
         task = prog.add_task("bed", total=1.0)
@@ -236,7 +237,7 @@ def register(app: typer.Typer) -> None:
         fmag = np.interp(run.snapshot_times, ser["t"], np.hypot(ser["fx"], ser["fy"]))
         k = int(np.argmax(np.where(run.snapshot_times > 0, fmag, -1.0)))
         snap = run.snapshot(k)
-        fig = plot_grains(snap.pos, snap.radius, snap.kind, snap.force, width=snap.width)
+        fig = plot_grains(snap.pos, snap.radius, snap.kind, snap.load, width=snap.width)
         fig.axes[0].set_title(f"force magnitude at t = {snap.t:.0f} τc")
         written += save(fig, out / "forces", ("png", "pdf"))
         s = {k: res.summary[k] for k in ("z_stop", "t_stop", "z_max", "z_final", "steps",

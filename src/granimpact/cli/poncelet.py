@@ -148,7 +148,7 @@ def fit(
     fr = None if (z_min is None and z_max is None) else (z_min, z_max)
     res = fit_all(ts, smoothing=sm, bins=bins, fit_range=fr, n_boot=n_boot, seed=seed, v_ref=v_ref)
     files = res.save(out)
-    summary = res.summary()
+    summary = res.summary
     summary["out_dir"] = str(out)
     summary["files"] = [str(p) for p in files]
     if as_json:

@@ -37,7 +37,7 @@ def _model(B0, h_inf, tip, approximation):
 
 
 def _report(shape, B0, h_inf, tip, approximation, as_json, extra=None):
-    summary = _model(B0, h_inf, tip, approximation).evaluate(shape).summary()
+    summary = _model(B0, h_inf, tip, approximation).evaluate(shape).summary
     summary.update(extra or {})
     emit(summary, as_json, title=f"granimpact shape {shape.name}")
 
@@ -146,7 +146,7 @@ def series(
         raise InputError(f"name: unknown series {name!r}; allowed: 'paper'")
     res = paper_series(_model(B0, h_inf, True, approximation), ogive_tail=ogive_tail)
     files = res.write(out)
-    summary = res.summary()
+    summary = res.summary
     summary.update({"out": str(out), "files": [str(f) for f in files]})
     if as_json:
         emit(summary, True)

@@ -67,7 +67,7 @@ def register(app: typer.Typer) -> None:
             console.print("[yellow]interrupted: finished runs are kept; run the same command "
                           "again to resume")
             raise typer.Exit(130)
-        emit(outcome.as_dict(), as_json, title=f"sweep {sp.name}")
+        emit(outcome.summary, as_json, title=f"sweep {sp.name}")
         if outcome.counts.get("error", 0) or outcome.counts.get("killed", 0):
             raise typer.Exit(1)
 
@@ -84,8 +84,9 @@ def register(app: typer.Typer) -> None:
                                            "reproduce/<name>[-quick]). Run again to resume."),
         repeats: Optional[int] = typer.Option(None, "--repeats", min=1, help="Drop positions "
                                               "or bed seeds per condition (default 3, --quick 1)."),
-        vary: str = typer.Option("x", "--vary", help="What the repeats vary: x (drop "
-                                 "position, one bed) or seed (bed seed, one bed each)."),
+        vary: Optional[str] = typer.Option(None, "--vary", help="What the repeats vary: x (drop "
+                                 "position, one bed; the default) or seed (bed seed, one bed "
+                                 "each). The propagation study repeats over bed seeds only."),
         scheduler: Optional[str] = typer.Option(None, "--scheduler", help=_SCHED),
         workers: Optional[int] = typer.Option(None, "--workers", min=1, help=_WORKERS),
         threads: Optional[int] = typer.Option(None, "--threads", min=1, help=_THREADS),
@@ -101,27 +102,13 @@ def register(app: typer.Typer) -> None:
         runs, ok, failed, wall_s, run_wall_s, checks (list of name, statement, passed,
         detail, informational), all_passed.
         """
-        from ..errors import InputError
-        from ..studies.impacts import reproduce
+        from ..studies.registry import reproduce
         from .common import RichSweepProgress
 
-        if name == "propagation" and (scheduler or workers or vary != "x"):
-            # its runner is serial (one numba process, dense snapshots): refuse, never ignore
-            raise InputError("reproduce propagation: --scheduler, --workers and --vary are not "
-                             "supported for this study (it runs serially; --repeats sets the "
-                             "bed seeds per material)")
         try:
-            if name == "propagation":
-                from ..studies.propagation import run_propagation
-
-                summary = run_propagation(out or Path("reproduce") / f"propagation{'-quick' if quick else ''}",
-                                          quick=quick, seeds=repeats, threads=threads or 1,
-                                          cache_dir=cache_dir)
-                summary.setdefault("failed", 0)
-            else:
-                summary = reproduce(name, out, quick=quick, repeats=repeats, vary=vary,
-                                    scheduler=scheduler, workers=workers, threads=threads,
-                                    cache_dir=cache_dir, progress=RichSweepProgress())
+            summary = reproduce(name, out, quick=quick, repeats=repeats, vary=vary,
+                                scheduler=scheduler, workers=workers, threads=threads,
+                                cache_dir=cache_dir, progress=RichSweepProgress())
         except KeyboardInterrupt:
             console.print("[yellow]interrupted: finished runs are kept; run the same command "
                           "again to resume")

@@ -18,20 +18,11 @@ import h5py
 import numpy as np
 
 from ..config import BedConfig, ContactConfig, ImpactConfig
-from ..fileio import atomic_path
-from .contact import GRAIN, WALL
+from ..errors import InputError
+from ..io.bedfile import BED_ARRAYS, bed_path, default_cache_dir, read_bed, write_bed
+from ..kinds import GRAIN, WALL
 from .simulation import Simulation
 from .state import State
-
-BED_FORMAT = "granimpact-bed"
-BED_VERSION = 1
-
-
-def default_cache_dir() -> Path:
-    """Bed cache: $GRANIMPACT_CACHE, else ~/.cache/granimpact/beds."""
-    env = os.environ.get("GRANIMPACT_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "granimpact" / "beds"
-
 
 @dataclass
 class Bed:
@@ -48,29 +39,16 @@ class Bed:
         return self.stats["surface_height"]
 
     def save(self, path) -> Path:
-        path = Path(path)
-        with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-            f.attrs["format"] = BED_FORMAT
-            f.attrs["version"] = BED_VERSION
-            f.attrs["bed_config"] = json.dumps(self.config.model_dump())
-            f.attrs["contact_config"] = json.dumps(self.contact.model_dump())
-            f.attrs["stats"] = json.dumps(self.stats)
-            f.attrs["key"] = self.key
-            f.attrs["width"] = self.state.width
-            for name in ("pos", "vel", "omega", "radius", "mass", "kind"):
-                f.create_dataset(name, data=getattr(self.state, name), track_times=False)
-        return path
+        st = self.state
+        return write_bed(path, {k: getattr(st, k) for k in BED_ARRAYS}, st.width,
+                         self.config.model_dump(), self.contact.model_dump(), self.stats, self.key)
 
     @classmethod
     def load(cls, path) -> "Bed":
-        with h5py.File(path, "r") as f:
-            if f.attrs.get("format") != BED_FORMAT:
-                raise ValueError(f"{path} is not a granimpact bed file")
-            arrays = {k: f[k][()] for k in ("pos", "vel", "omega", "radius", "mass", "kind")}
-            state = State(width=float(f.attrs["width"]), **arrays)
-            return cls(state, BedConfig.model_validate(json.loads(f.attrs["bed_config"])),
-                       ContactConfig.model_validate(json.loads(f.attrs["contact_config"])),
-                       json.loads(f.attrs["stats"]), str(f.attrs["key"]))
+        d = read_bed(path)
+        state = State(width=d["width"], **d["arrays"])
+        return cls(state, BedConfig.model_validate(d["bed_config"]),
+                   ContactConfig.model_validate(d["contact_config"]), d["stats"], d["key"])
 
 
 # -- placement --------------------------------------------------------------------------
@@ -236,12 +214,11 @@ def prepare_bed(cfg: ImpactConfig, cache_dir=None, threads: int | None = 0, prog
                 use_cache: bool = True) -> Bed:
     """The settled bed for ``cfg`` (bed, contact, dt, skin), from the cache when present."""
     key = cfg.bed_key()
-    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    path = cache / f"bed-{key}.h5"
+    path = bed_path(cache_dir, key)
     if use_cache and path.exists():
         try:
             return Bed.load(path)
-        except (OSError, ValueError, KeyError):
+        except (OSError, ValueError, KeyError, InputError):
             pass  # unreadable cache entry: prepare again and overwrite it
     state = initial_state(cfg.bed)
     log = settle(state, cfg.bed, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin,

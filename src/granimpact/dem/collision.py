@@ -1,7 +1,6 @@
 """A single binary collision, simulated with the engine: measured restitution and duration.
 
-Users need this because the paper's damping formula does not give exactly the requested e
-(physics.md section 1.7), and for alpha != 1 the duration depends on the impact speed.
+Users need this because the paper's damping formula does not give exactly the requested e, and for alpha != 1 the duration depends on the impact speed.
 """
 
 from __future__ import annotations
@@ -12,7 +11,7 @@ import numpy as np
 
 from ..config import ContactConfig
 from ..errors import InputError
-from .contact import GRAIN, INTRUDER, WALL
+from ..kinds import GRAIN, INTRUDER, WALL
 from .simulation import Simulation
 from .state import State
 

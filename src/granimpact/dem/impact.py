@@ -14,7 +14,7 @@ from ..config import ImpactConfig
 from ..errors import SimulationBlowup
 from ..units import UnitSystem
 from .bed import Bed, prepare_bed
-from .contact import GRAIN, INTRUDER
+from ..kinds import GRAIN, INTRUDER
 from ..io.runfile import SERIES_COLUMNS, RunWriter
 from .simulation import Simulation
 from .writers import (CheckpointWriter, ImpactRecorder, Periodic, SnapshotWriter, StopAfterContact,

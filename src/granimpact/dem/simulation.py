@@ -15,7 +15,8 @@ import numpy as np
 from ..config import ContactConfig
 from ..errors import InputError, SimulationBlowup
 from . import kernels
-from .contact import GRAIN, ContactTable
+from ..kinds import GRAIN
+from .contact import ContactTable
 from .neighbors import NeighborSearch
 from .state import State
 

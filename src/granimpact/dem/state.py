@@ -6,7 +6,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .contact import GRAIN, INTRUDER, WALL
+from ..kinds import GRAIN, INTRUDER, WALL
 
 
 @dataclass

@@ -7,7 +7,7 @@ Layout (documented in docs/runfile.md):
     /series/<column>      intruder time series, one float64 dataset per column
     /bodies/{radius,mass,kind}   per-body constants (kind: 0 grain, 1 wall, 2 intruder)
     /snapshots/NNNNN      attrs: t (tau_c since first contact), step
-        pos, vel, omega, force, stress        per body
+        pos, vel, omega, force, stress        per body (force: load magnitude, `Snapshot.load`)
         contacts/{i,j,fn,ft,nx,ny,cx,cy}      touching pairs
     /checkpoint           (only in checkpoint files) full state + contact list
 
@@ -26,6 +26,7 @@ import h5py
 import numpy as np
 import pandas as pd
 
+from ..kinds import INTRUDER
 from ..errors import InputError
 from ..fileio import atomic_path
 
@@ -72,13 +73,14 @@ class RunWriter:
         self.snaps = self.f.create_group("snapshots")
         self.n_snap = 0
 
-    def snapshot(self, t: float, step: int, pos, vel, omega, force, stress, contacts: dict):
+    def snapshot(self, t: float, step: int, pos, vel, omega, load, stress, contacts: dict):
         """Store one snapshot; ``t`` is the simulation time (made relative to first contact by
-        `close`)."""
+        `close`). ``load``: per body, the sum of its contact-force magnitudes (stored as the
+        dataset ``force``)."""
         g = self.snaps.create_group(f"{self.n_snap:05d}")
         g.attrs["t"] = float(t)
         g.attrs["step"] = int(step)
-        for name, arr in (("pos", pos), ("vel", vel), ("omega", omega), ("force", force),
+        for name, arr in (("pos", pos), ("vel", vel), ("omega", omega), ("force", load),
                           ("stress", stress)):
             _ds(g, name, arr)
         c = g.create_group("contacts")
@@ -127,14 +129,14 @@ class Snapshot:
     radius: np.ndarray
     mass: np.ndarray
     kind: np.ndarray
-    force: np.ndarray      # sum of contact-force magnitudes on each body
+    load: np.ndarray       # (N,) sum of contact-force magnitudes on each body, m d/tau_c^2
     stress: np.ndarray     # (N, 3): sxx, syy, sxy, Love-Weber, compression positive
     contacts: dict
     width: float
 
     @property
     def intruder_index(self) -> int:
-        idx = np.flatnonzero(self.kind == 2)
+        idx = np.flatnonzero(self.kind == INTRUDER)
         return int(idx[0]) if idx.size else -1
 
 
@@ -189,7 +191,7 @@ class Run:
             return Snapshot(t=float(g.attrs["t"]), step=int(g.attrs["step"]),
                             pos=g["pos"][()], vel=g["vel"][()], omega=g["omega"][()],
                             radius=self.radius, mass=self.mass, kind=self.kind,
-                            force=g["force"][()], stress=g["stress"][()],
+                            load=g["force"][()], stress=g["stress"][()],
                             contacts={k: c[k][()] for k in CONTACT_FIELDS},
                             width=float(self.box["width"]))
 

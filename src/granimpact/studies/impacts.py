@@ -27,6 +27,7 @@ import pandas as pd
 
 from ..config import ImpactConfig
 from ..errors import InputError
+from .registry import STUDIES, Check, register
 from .._util.plotting import new_figure, save
 from ..fileio import atomic_path, write_text_atomic
 from ..sweep import SweepSpec, apply_params, build_jobs, run_sweep
@@ -52,33 +53,13 @@ def grains_for(width: float, height: float, r: float = 0.2) -> int:
 
 
 # -- checks --------------------------------------------------------------------------------
-@dataclass
-class Check:
-    """One trend check: its statement, result and the numbers behind it."""
-
-    name: str
-    statement: str
-    passed: bool
-    detail: str
-    informational: bool = False
-
-    def as_dict(self) -> dict:
-        return {"name": self.name, "statement": self.statement, "passed": bool(self.passed),
-                "detail": self.detail, "informational": self.informational}
-
-    def markdown(self) -> str:
-        """One report line: PASS/FAIL, name, statement and the numbers."""
-        info = " (informational)" if self.informational else ""
-        return f"- **{'PASS' if self.passed else 'FAIL'}**{info} `{self.name}`: {self.statement}. {self.detail}"
-
-
 def _pm(row, col) -> str:
     m, s = row[f"{col}_mean"], row.get(f"{col}_std", math.nan)
     return f"{m:.2f} ± {s:.2f}" if np.isfinite(s) else f"{m:.2f}"
 
 
 def check_speeds(stats: pd.DataFrame, diameter: float) -> list[Check]:
-    """Paper Fig. 'basic' (physics.md §3 items 21-22). ``stats``: one row per speed, columns
+    """Paper Fig. 'basic'. ``stats``: one row per speed, columns
     v0, z_max_mean, z_max_std, rebound_mean, rebound_std."""
     s = stats.sort_values("v0")
     v, z = s["v0"].to_numpy(float), s["z_max_mean"].to_numpy(float)
@@ -175,7 +156,7 @@ def check_friction(stats: pd.DataFrame) -> list[Check]:
         out.append(Check(
             "caption_order",
             "caption order read as depth order, deepest first: mu = 0; 0.1 kin; 0.1 static; "
-            "0.5 kin; 0.5 static (physics.md §3 item 26: unverified reading)",
+            "0.5 kin; 0.5 static",
             bool(np.all(np.diff(zs) < 0)),
             ", ".join(f"{k}: {v:.2f}" for k, v in zip(FRICTION_ORDER, zs)),
             informational=True))
@@ -204,14 +185,13 @@ class Study:
     condition_columns: dict = field(default_factory=dict)  # stats column -> dotted key
     colorbar: str | None = None
 
-
-STUDIES: dict[str, Study] = {}
-
-
-def register(study: Study) -> Study:
-    """Add a study to the registry (`granimpact reproduce NAME` finds it by name)."""
-    STUDIES[study.name] = study
-    return study
+    def run(self, out=None, *, quick: bool = False, repeats: int | None = None,
+            vary: str | None = None, scheduler: str | None = None, workers: int | None = None,
+            threads: int | None = None, cache_dir=None, progress=None) -> dict:
+        """Run (or resume) this study through the sweep runner; see `run_depth_study`."""
+        return run_depth_study(self.name, out, quick=quick, repeats=repeats, vary=vary or "x",
+                               scheduler=scheduler, workers=workers, threads=threads,
+                               cache_dir=cache_dir, progress=progress)
 
 
 def _base(width, height, quick_t_max=None, **extra) -> ImpactConfig:
@@ -313,8 +293,8 @@ def study_spec(name: str, quick: bool = False, repeats: int | None = None, vary:
     return study, spec, conds
 
 
-def reproduce(name: str, out=None, quick: bool = False, repeats: int | None = None,
-              vary: str = "x", scheduler: str | None = None, workers: int | None = None,
+def run_depth_study(name: str, out=None, quick: bool = False, repeats: int | None = None,
+                    vary: str = "x", scheduler: str | None = None, workers: int | None = None,
               threads: int | None = None, cache_dir=None, progress=None) -> dict:
     """Run (or resume) a study and write its figure, tables and report; returns a summary."""
     t0 = time.perf_counter()

@@ -20,6 +20,7 @@ import pandas as pd
 from ..config import ImpactConfig, config_hash, describe_validation, read_toml
 from ..errors import InputError
 from ..fileio import atomic_path, write_text_atomic
+from ..io.bedfile import default_cache_dir
 from .spec import Job, STATUSES, SweepSpec
 from .store import _clean_temporaries, _write_plan, run_state, write_results
 from .tasks import _bed_task, _run_task
@@ -66,8 +67,11 @@ class SweepOutcome:
     counts: dict = field(default_factory=dict)
     wall_s: float = 0.0
     interrupted: bool = False
+    bed_wall_s: float = 0.0  #: seconds spent preparing beds in this call (0 when all cached)
 
-    def as_dict(self) -> dict:
+    @property
+    def summary(self) -> dict:
+        """Counts, paths and wall time of the sweep (what `granimpact sweep --json` prints)."""
         return {"name": self.name, "out": str(self.out), "results": str(self.results_path),
                 "results_csv": str(self.results_csv), **self.counts, "wall_s": self.wall_s,
                 "interrupted": self.interrupted}
@@ -136,8 +140,6 @@ def run_sweep(spec: SweepSpec, out=None, *, scheduler: str | None = None, client
     runs_dir.mkdir(parents=True, exist_ok=True)
     _write_plan(spec, out)
     _clean_temporaries(runs_dir)
-    from ..dem.bed import default_cache_dir
-
     cache = Path(cache_dir or spec.cache_dir or default_cache_dir()).resolve()
     cache.mkdir(parents=True, exist_ok=True)
     ncores = default_workers()
@@ -150,15 +152,16 @@ def run_sweep(spec: SweepSpec, out=None, *, scheduler: str | None = None, client
             if states[j.run_id] == "pending" or (retry_failed and states[j.run_id] != "ok")]
     skipped = len(spec.jobs) - len(todo)
     counts = {"runs": len(spec.jobs), "skipped": skipped, "done": 0, "failed": 0}
+    bed_wall = 0.0
     interrupted = False
     try:
         if todo:
             if client is not None:
-                _execute(client, todo, runs_dir, cache, threads, retries, counts,
+                bed_wall = _execute(client, todo, runs_dir, cache, threads, retries, counts,
                          progress, on_result, spec.name, throttle)
             else:
                 with _dask_client(scheduler, workers, threads) as cl:
-                    _execute(cl, todo, runs_dir, cache, threads, retries, counts,
+                    bed_wall = _execute(cl, todo, runs_dir, cache, threads, retries, counts,
                              progress, on_result, spec.name, throttle)
     except KeyboardInterrupt:
         interrupted = True
@@ -168,7 +171,7 @@ def run_sweep(spec: SweepSpec, out=None, *, scheduler: str | None = None, client
         st = frame["status"].value_counts().to_dict()
         counts.update({s: int(st.get(s, 0)) for s in STATUSES})
         outcome = SweepOutcome(spec.name, out, frame, pq, csv, counts,
-                               time.perf_counter() - t_start, interrupted)
+                               time.perf_counter() - t_start, interrupted, bed_wall)
     return outcome
 
 
@@ -182,12 +185,14 @@ def _execute(client, todo, runs_dir, cache, threads, retries, counts, progress,
     attempts: dict[str, int] = {}
     bed_attempts: dict[str, int] = {}
     ac = as_completed()
+    bed_wall = 0.0
     run_keys: set[str] = set()
     verbose = progress.verbose
 
     def submit_bed(bkey):
         bed_attempts[bkey] = bed_attempts.get(bkey, 0) + 1
-        cfg = by_bed[bkey][0].config
+        first = by_bed[bkey][0]
+        cfg = first.bed_config or first.config
         f = client.submit(_bed_task, cfg.model_dump_json(), str(cache), threads, pure=False,
                           key=f"bed-{bkey}-{bed_attempts[bkey]}-{time.time_ns()}")
         meta[f.key] = ("bed", bkey)
@@ -254,6 +259,7 @@ def _execute(client, todo, runs_dir, cache, threads, retries, counts, progress,
                     bkey = kind[1]
                     if res is not None and res.get("ok"):
                         pending_beds -= 1
+                        bed_wall += res.get("wall_s", 0.0)
                         for j in by_bed[bkey]:
                             submit_run(j, res["path"])
                     elif (res is None and (err is None or _is_worker_death(err))
@@ -298,6 +304,7 @@ def _execute(client, todo, runs_dir, cache, threads, retries, counts, progress,
                 progress.update(failed=counts["failed"])
                 _report(progress, verbose, job, rec, on_result)
         progress.update(running=0)
+    return bed_wall
 
 
 def _outcome(f):

@@ -49,10 +49,13 @@ class Job:
     index: int
     params: dict
     config: ImpactConfig
+    #: the config the bed is prepared from (None: ``config``); a study may settle its beds
+    #: with another time step than its impacts use
+    bed_config: ImpactConfig | None = None
 
     @property
     def bed_key(self) -> str:
-        return self.config.bed_key()
+        return (self.bed_config or self.config).bed_key()
 
 
 @dataclass

@@ -21,6 +21,7 @@ from ..config import ImpactConfig, config_hash, describe_validation, read_toml
 from ..errors import InputError
 from .._util.jsonable import jsonable
 from ..fileio import atomic_path, write_text_atomic
+from ..io.bedfile import bed_path
 
 
 # -- tasks run on the workers --------------------------------------------------------------
@@ -45,7 +46,7 @@ def _bed_task(config_json: str, cache_dir: str, threads: int) -> dict:
     except Exception as exc:
         return {"ok": False, "error": f"bed preparation failed: {type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc()}
-    return {"ok": True, "path": str(Path(cache_dir) / f"bed-{bed.key}.h5"),
+    return {"ok": True, "path": str(bed_path(cache_dir, bed.key)),
             "wall_s": time.perf_counter() - t0, "stats": bed.stats}
 
 

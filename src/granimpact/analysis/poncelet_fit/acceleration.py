@@ -47,6 +47,8 @@ class AccelerationFit:
     def labels(self):
         return UNIT_LABELS[self.units]
 
+    @property
+
     def summary(self) -> dict:
         return {"f0": self.f0, "f0_err": self.f0_err, "k": self.k, "k_err": self.k_err,
                 "b": self.b, "b_err": self.b_err, "n_bins": int(np.sum(np.isfinite(self.f))),

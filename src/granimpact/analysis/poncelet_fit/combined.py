@@ -37,7 +37,7 @@ class PonceletFit:
     def units(self):
         return self.prepared.units
 
-    def trajectories_frame(self):
+    def _trajectories_frame(self):
         import pandas as pd
 
         L = UNIT_LABELS[self.units]
@@ -50,9 +50,15 @@ class PonceletFit:
                              "v0_source": [d.v0_source for d in ds],
                              "samples_used": [d.z.size for d in ds]})
 
-    def to_frame(self):
-        """One row per method with (f0, k, b) and their standard errors, units in the headers."""
+    def to_frame(self, which: str = "fits"):
+        """``which='fits'``: one row per method with (f0, k, b) and their standard errors, units
+        in the headers; ``'trajectories'``: one row per trajectory (v0, K0, z_stop, t_stop)."""
         import pandas as pd
+
+        if which == "trajectories":
+            return self._trajectories_frame()
+        if which != "fits":
+            raise InputError(f"which: must be 'fits' or 'trajectories', got {which!r}")
 
         L = UNIT_LABELS[self.units]
         rows = []
@@ -71,13 +77,15 @@ class PonceletFit:
                          f"b_err [{L['h']}]": sd.h_eff_err})
         return pd.DataFrame(rows)
 
+    @property
+
     def summary(self) -> dict:
         ps = self.prepared
         methods = {}
         for name, res in (("acceleration", self.acceleration), ("energy", self.energy),
                           ("global", self.global_), ("stop_depth", self.stop_depth)):
             if res is not None:
-                methods[name] = res.summary()
+                methods[name] = res.summary
         return {"units": ps.units, "unit_labels": UNIT_LABELS[ps.units],
                 "n_trajectories": len(ps), "mass": ps.mass, "g": ps.g,
                 "smoothing": ps.smoothing, "methods": methods, "skipped": dict(self.skipped)}
@@ -100,7 +108,7 @@ class PonceletFit:
             written.extend(save(fig, out / name, ("png",), dpi=dpi))
 
         table(self.to_frame(), "poncelet_fit.csv")
-        table(self.trajectories_frame(), "trajectories.csv")
+        table(self.to_frame("trajectories"), "trajectories.csv")
         if self.acceleration is not None:
             table(self.acceleration.to_frame(), "acceleration_bins.csv")
             figure(self.acceleration.plot("a_vs_v2"), "a_vs_v2.png")

@@ -52,6 +52,8 @@ class EnergyFit:
     def labels(self):
         return UNIT_LABELS[self.units]
 
+    @property
+
     def summary(self) -> dict:
         return {"f0": self.f0, "f0_err": self.f0_err, "k": self.k, "k_err": self.k_err,
                 "b": self.b, "b_err": self.b_err, "reference": self.reference,
@@ -91,7 +93,7 @@ class EnergyFit:
 def fit_energy(data, *, n_depths: int = 120, deriv_window: Optional[float] = None,
                reference: str = "auto", fit_range=None, smoothing: Optional[Smoothing] = None,
                n_boot: int = 200, seed: int = 0, min_traj: int = 3) -> EnergyFit:
-    """Kinetic-energy method (physics.md 1.2 item 8), velocities only.
+    """Kinetic-energy method, velocities only.
 
     K_i(z) = m v_i(z)^2 / 2 is linear in K_ref,i across trajectories: K = S(z) K_ref + Q(z). With
     K_ref = K0 (``reference="impact"``) this is the exact K-equation solution; K at any common depth
@@ -106,10 +108,10 @@ def fit_energy(data, *, n_depths: int = 120, deriv_window: Optional[float] = Non
     (f0, k, b) over ``fit_range``: b from the slope of ln S(z) (ln S = const - (2b/m) z), then
     f0, k by linear least squares of Q(z) on the closed form started at the top z_a of the range,
     Q = Q(z_a) e^{-c2 D} + (m g - f(z_a)) D E1(c2 D) - k D^2 E2(c2 D), D = z - z_a, c2 = 2b/m
-    (physics.md item 4; Q(z_a) free, so a transient above z_a or an offset of K_ref does not
+    (Q(z_a) free, so a transient above z_a or an offset of K_ref does not
     bias the fit). No derivative of the data is used. Errors: the same bootstrap.
     """
-    from ...models.poncelet import _E1, _E2
+    from ...models.poncelet import relax_e1, relax_e2
 
     ps = prepare(data, smoothing)
     m, g = ps.mass, ps.g
@@ -203,7 +205,7 @@ def fit_energy(data, *, n_depths: int = 120, deriv_window: Optional[float] = Non
             bb = max(-0.5 * m * slope, 0.0)
             c2D = (2.0 * bb / m) * D[ok]
             # Q(z) = Q(z_a) e^{-c2 D} + (m g - f(z_a)) D E1(c2 D) - k D^2 E2(c2 D)
-            A = np.vstack([np.exp(-c2D), D[ok] * _E1(c2D), -(D[ok] ** 2) * _E2(c2D)]).T
+            A = np.vstack([np.exp(-c2D), D[ok] * relax_e1(c2D), -(D[ok] ** 2) * relax_e2(c2D)]).T
             coef, *_ = np.linalg.lstsq(A, Q[bi, ok], rcond=None)
             f_a, kk = m * g - coef[1], coef[2]  # f_a = f(z_a) = f0 + k z_a
             out[bi] = (f_a - kk * z_a, kk, bb)

@@ -49,6 +49,8 @@ class GlobalFit:
     def labels(self):
         return UNIT_LABELS[self.units]
 
+    @property
+
     def summary(self) -> dict:
         return {"f0": self.f0, "f0_err": self.f0_err, "k": self.k, "k_err": self.k_err,
                 "b": self.b, "b_err": self.b_err, "z_ref": self.z_ref, "rms_v": self.rms,

@@ -22,8 +22,7 @@ from .smoothing import Smoothing, prepare
 class StopDepthFit:
     """z_stop = a ln(b' K0 + 1) + c over trajectories, and what it says about (f0, h).
 
-    For f = f0 (k = 0), h = b the law gives exactly a = m/(2b), a b' = 1/(f0 - m g), c = 0
-    (physics.md 1.2 items 6-7), hence h_eff = m/(2a) and f0_eff = m g + 1/(a b'). With k > 0 the
+    For f = f0 (k = 0), h = b the law gives exactly a = m/(2b), a b' = 1/(f0 - m g), c = 0, hence h_eff = m/(2a) and f0_eff = m g + 1/(a b'). With k > 0 the
     logarithm absorbs part of k and these are effective values only.
     """
 
@@ -49,6 +48,8 @@ class StopDepthFit:
     @property
     def labels(self):
         return UNIT_LABELS[self.units]
+
+    @property
 
     def summary(self) -> dict:
         return {"a": self.a, "a_err": self.a_err, "b_prime": self.b_prime,

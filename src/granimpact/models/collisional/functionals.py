@@ -63,7 +63,7 @@ def _closed(kind, shape, theta):
 
 
 def _edges(kind, pieces, theta):
-    """Exact per-edge sums for a polygon (physics.md 1.3): only down-facing edges count."""
+    """Exact per-edge sums for a polygon: only down-facing edges count."""
     total = 0.0
     for p in pieces:
         q = p.transformed(theta)
@@ -157,7 +157,7 @@ def J_functional(shape: Shape, theta: float = 0.0, method: str = "auto") -> floa
 
 
 def dJ_dtheta(shape: Shape, theta: float = 0.0, method: str = "auto") -> float:
-    """dJ/dtheta (m^2/rad) at theta; J_theta of physics.md 1.4 at theta = 0."""
+    """dJ/dtheta (m^2/rad) at theta; J_theta  1.4 at theta = 0."""
     return _functional("dJ", shape, theta, method)
 
 

@@ -67,7 +67,7 @@ class Drag:
 
 @dataclass(frozen=True)
 class Stability:
-    """Linear rotational stability (physics.md 1.4); lengths in m, inertia in kg m^2."""
+    """Linear rotational stability; lengths in m, inertia in kg m^2."""
 
     approximation: str
     J_theta: float
@@ -149,6 +149,8 @@ class ShapeReport:
     model: CollisionalModel
     drag: Drag
     stability: Stability
+
+    @property
 
     def summary(self) -> dict:
         st, d, m = self.stability, self.drag, self.model

@@ -2,8 +2,7 @@
 
 * four bronze circles, D = 6.35, 10.16, 12.7, 20.32 cm;
 * ogives of width D = 9.3 cm, a/b = 1, 2, 3, tails set for equal mass; the a/b = 3 tail is the
-  quoted 4.15 cm (``ogive_tail="quoted"``) or b = 4.65 cm (``"b"``): the text gives both
-  (physics.md 4.5). Plus one small ogive a/b = 1, b = 3 cm, L = 7.7 cm;
+  quoted 4.15 cm (``ogive_tail="quoted"``) or b = 4.65 cm (``"b"``): the text gives both. Plus one small ogive a/b = 1, b = 3 cm, L = 7.7 cm;
 * seven triangles s = 0, 0.5, ..., 3 with W = 9.65 cm, A = 0.0107 m^2, m = 0.219 kg, tip radius
   1.5 mm; the s = 0 body is the s = 3 body turned upside down.
 
@@ -66,10 +65,12 @@ class SeriesResult:
     s_c_no_tip: float
     quoted_fit: object
 
-    def table(self):
+    def to_frame(self):
         import pandas as pd
 
         return pd.DataFrame(self.rows)
+
+    @property
 
     def summary(self) -> dict:
         return {"approximation": self.model.approximation, "B0": self.model.B0,
@@ -170,12 +171,12 @@ class SeriesResult:
         out.mkdir(parents=True, exist_ok=True)
         written = []
         with atomic_path(out / "series.csv") as tmp:
-            self.table().to_csv(tmp, index=False)
+            self.to_frame().to_csv(tmp, index=False)
         written.append(out / "series.csv")
         with atomic_path(out / "series.json") as tmp:
             from ..._util.jsonable import jsonable
 
-            tmp.write_text(json.dumps(jsonable(self.summary()), indent=1))
+            tmp.write_text(json.dumps(jsonable(self.summary), indent=1))
         written.append(out / "series.json")
         for name, fn in (("h0_vs_I", self.plot_h0_vs_I), ("h0_vs_s", self.plot_h0_vs_s),
                          ("lambda_vs_s", self.plot_lambda_vs_s), ("shapes", self.plot_shapes)):

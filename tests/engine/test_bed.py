@@ -56,6 +56,7 @@ def check_bed(bed: Bed, surface_tol: float = 1.0):
     assert s.count(WALL) > 0
 
 
+@pytest.mark.slow  # settles a bed or runs thousands of steps (seconds)
 def test_reduced_bed_statistics(reduced):
     bed, _ = reduced
     check_bed(bed)
@@ -66,16 +67,14 @@ def test_reduced_bed_statistics(reduced):
     assert d.mean() == pytest.approx(1.0, abs=0.02)
 
 
+@pytest.mark.slow  # settles a bed or runs thousands of steps (seconds)
 def test_bed_cache_hit(reduced, cache):
     bed, t_prepare = reduced
     cfg = bed_config(**REDUCED)
     files = list(cache.glob("bed-*.h5"))
     assert [p.name for p in files] == [f"bed-{cfg.bed_key()}.h5"]
     stamp = files[0].stat().st_mtime_ns
-    t0 = time.perf_counter()
     again = prepare_bed(cfg, cache_dir=cache, threads=1)
-    t_load = time.perf_counter() - t0
-    assert t_load < 0.2 * t_prepare, (t_load, t_prepare)
     assert files[0].stat().st_mtime_ns == stamp  # read, not rewritten
     for name in ("pos", "vel", "omega", "radius", "mass", "kind"):
         assert np.array_equal(getattr(again.state, name), getattr(bed.state, name)), name

@@ -15,6 +15,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from conftest import hex_points
 from scipy.integrate import quad
 
 from granimpact.analysis.spacetime import (
@@ -40,15 +41,7 @@ SIG_T = 1.0  # tau_c
 TIMES = np.arange(-4.0, 22.0, 0.5)  # the first frame precedes the pulse (clean baseline)
 
 
-def lattice(seed=3, L=L_BOX, H=60.0, jitter=0.15):
-    rng = np.random.default_rng(seed)
-    rows, cols = int(H / (math.sqrt(3) / 2)), int(L)
-    j, i = np.meshgrid(np.arange(cols), np.arange(rows))
-    pts = np.column_stack([(j + 0.5 * (i % 2)).ravel(), (-i * math.sqrt(3) / 2).ravel()])
-    return pts + rng.normal(0.0, jitter, pts.shape)
-
-
-POS = lattice()
+POS = hex_points(seed=3, width=L_BOX, height=60.0, jitter=0.15)
 
 
 def surface_distance(pos, centre, width=L_BOX):
@@ -206,7 +199,7 @@ def fake_run():
         return SimpleNamespace(
             t=0.5 * k, pos=pos + [0.0, -0.1 * k], vel=np.zeros((5, 2)), omega=np.zeros(5),
             radius=np.array([0.5, 0.5, 0.5, 0.5, 5.0]), kind=np.array([0, 0, 0, 1, 2], np.int8),
-            force=np.array([1.0, 2.0, 3.0, 99.0, 50.0]) * (k + 1), stress=stress,
+            load=np.array([1.0, 2.0, 3.0, 99.0, 50.0]) * (k + 1), stress=stress,
             intruder_index=4, width=100.0, contacts=None,
         )
 
@@ -256,6 +249,7 @@ def _cli(*args):
     )
 
 
+@pytest.mark.slow  # a CLI subprocess (interpreter and imports: seconds)
 def test_cli_spacetime(tmp_path):
     write_npz(tmp_path / "f.npz", pulse_frames())
     res = _cli("spacetime", str(tmp_path / "f.npz"), "--r-max", "40", "--fit-r-min", "2",

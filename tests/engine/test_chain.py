@@ -159,6 +159,7 @@ def test_linear_chain_matches_reference_integration():
     assert front_speed(t, f) == pytest.approx(front_speed(tr, fr), rel=5e-3)
 
 
+@pytest.mark.slow  # settles a bed or runs thousands of steps (seconds)
 def test_nonlinear_chain_front_scales_as_d_over_t_c():
     alpha = 1.4
     speeds = (0.1, 1.0)

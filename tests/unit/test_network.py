@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import hex_points
 
 from granimpact.analysis.network import Participation, participation_ratio
 from granimpact.analysis.spacetime import Frame, SpaceTime
@@ -20,15 +21,7 @@ L_BOX = 60.0
 R_I = 5.0
 
 
-def lattice(seed=1, L=L_BOX, H=40.0):
-    rng = np.random.default_rng(seed)
-    rows, cols = int(H / (math.sqrt(3) / 2)), int(L)
-    j, i = np.meshgrid(np.arange(cols), np.arange(rows))
-    pts = np.column_stack([(j + 0.5 * (i % 2)).ravel(), (-i * math.sqrt(3) / 2).ravel()])
-    return pts + rng.normal(0.0, 0.15, pts.shape)
-
-
-POS = lattice()
+POS = hex_points(seed=1, width=L_BOX, height=40.0, jitter=0.15)
 
 
 def geometry(centre):
@@ -124,7 +117,7 @@ def test_participation_with_measured_front():
     front = SpaceTime(r_max=20.0).compute(frames).front(r_range=(2.0, 18.0))
     pa = Participation().compute(frames, front)
     assert front.v_f == pytest.approx(2.0, rel=0.02)
-    assert np.nanmax(pa.P) > 0.2 and set(pa.summary()) >= {"P_mean", "P_max", "P_pooled"}
+    assert np.nanmax(pa.P) > 0.2 and set(pa.summary) >= {"P_mean", "P_max", "P_pooled"}
 
 
 def test_bad_input():
@@ -137,6 +130,7 @@ def test_bad_input():
         Participation().compute([f, f], np.array([1.0, 2.0, 3.0]))
 
 
+@pytest.mark.slow  # a CLI subprocess (interpreter and imports: seconds)
 def test_cli_participation(tmp_path):
     centre = np.array([30.0, R_I + 0.3])
     v, region = strong_weak_values(centre, 12.0)

@@ -67,6 +67,7 @@ def run_both(system, cfg, nsteps, block=100, **ref_kw):
 
 @pytest.mark.parametrize("kt,damping", [(0.8, "paper"), (0.0, "paper"), (0.8, "exact")],
                          ids=["model1", "model2", "model1-exact"])
+@pytest.mark.slow  # settles a bed or runs thousands of steps (seconds)
 def test_engine_matches_reference(kt, damping):
     system = lattice_system()
     assert max_overlap(system) < 0  # contacts form in the run

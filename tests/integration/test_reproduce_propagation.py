@@ -21,7 +21,7 @@ import pytest
 
 from granimpact.errors import InputError
 from granimpact.models.propagation import C, collision_time
-from granimpact import reproduce_propagation as rp
+from granimpact.studies import propagation as rp
 
 SIXTH = 1.0 / 6.0
 
@@ -179,8 +179,10 @@ def test_tiny_study_writes_outputs(tiny):
     assert np.all((table["vf_tc"] > 0.5) & (table["vf_tc"] < 10))
     assert np.all((table["P"] >= 0) & (table["P"] <= 1))
     report = (out / "report.md").read_text()
-    assert "PASS" in report or "FAIL" in report
-    assert all(c["name"] in report for c in s["checks"])
+    lines = report.splitlines()
+    for c in s["checks"]:  # every check has its own line, tagged with its own result
+        tag = "**PASS**" if c["passed"] else "**FAIL**"
+        assert any(tag in ln and f"`{c['name']}`" in ln for ln in lines), c["name"]
 
 
 def test_tiny_study_resumes_without_rerunning(tiny):

@@ -288,7 +288,7 @@ def test_results_plots_tables_and_save(tmp_path, linear_set):
     assert list(table["method"])[:3] == ["acceleration", "energy", "global"]
     assert "f0 [N]" in table.columns and "b [kg/m]" in table.columns
     assert "h [kg/m]" in res.energy.to_frame().columns
-    summary = res.summary()
+    summary = res.summary
     assert summary["units"] == "SI" and summary["unit_labels"]["f"] == "N"
     files = res.save(tmp_path / "out")
     names = {p.name for p in files}

@@ -167,7 +167,7 @@ def test_reproduce_speeds_quick_writes_figure_table_and_report(tmp_path):
 @pytest.mark.skipif(not os.environ.get("GRANIMPACT_FULL_STUDIES"),
                     reason="full paper study (minutes); set GRANIMPACT_FULL_STUDIES=1")
 def test_full_speeds_study_passes(tmp_path):
-    from granimpact.studies.impacts import reproduce
+    from granimpact.studies.registry import reproduce
 
     s = reproduce("speeds", tmp_path / "speeds")
     assert s["all_passed"], s["checks"]

@@ -8,6 +8,7 @@ import math
 import h5py
 import numpy as np
 import pytest
+from conftest import tiny_config
 
 from granimpact.config import ImpactConfig
 from granimpact.dem import prepare_bed, run_impact
@@ -15,19 +16,8 @@ from granimpact.io.runfile import load_run
 from granimpact.io.runfile import SERIES_COLUMNS
 from granimpact.errors import SimulationBlowup
 
-# A 300-grain bed (settling shortened: KE threshold 1e-6 and 20 tau_c of relaxation, ~2 s)
-# and a D = 4 intruder at the default v0 = 0.7, followed for 30 tau_c after first contact.
-BASE = dict(bed=dict(n=300, width=20.0, height=20.0, settle_ke=1e-6, relax_time=20.0),
-            intruder=dict(diameter=4.0),
-            run=dict(t_max=30.0, threads=1, snapshot_every=10.0))
 TIMING_KEYS = {"wall_s", "particle_steps_per_s"}
-
-
-def config(**sections) -> ImpactConfig:
-    data = json.loads(json.dumps(BASE))
-    for sec, upd in sections.items():
-        data.setdefault(sec, {}).update(upd)
-    return ImpactConfig.model_validate(data)
+config = tiny_config  # the shared tiny impact (tests/conftest.py)
 
 
 @pytest.fixture(scope="module")
@@ -139,25 +129,14 @@ def second_run(cache, tmp_path_factory):
 
 
 def test_rerun_gives_identical_physics(first_run, second_run):
-    """Everything except `created` and the wall-clock timing fields of the summary is
-    bit-identical between two runs of one config."""
+    """Everything except `created` and the wall-clock attribute `timing` is bit-identical
+    between two runs of one config (the summary holds no wall-clock numbers)."""
     a, b = _contents(first_run[1]), _contents(second_run)
     sa, sb = json.loads(a.pop("@summary")), json.loads(b.pop("@summary"))
     assert _differences(a, b) == []
     assert {k for k in sa if sa[k] != sb[k]} <= TIMING_KEYS
     csv_a = first_run[1].with_suffix(".csv").read_bytes()
     assert csv_a == second_run.with_suffix(".csv").read_bytes()
-
-
-def test_rerun_gives_identical_run_file(first_run, second_run):
-    """runfile.py: the same run gives the same contents apart from the wall-clock attributes
-    `created` and `timing`."""
-    diff = _differences(_contents(first_run[1]), _contents(second_run))
-    if diff == ["@summary"]:
-        sa = json.loads(_contents(first_run[1])["@summary"])
-        sb = json.loads(_contents(second_run)["@summary"])
-        diff = [f"summary.{k}" for k in sa if sa[k] != sb[k]]
-    assert diff == []
 
 
 # -- blow-ups -------------------------------------------------------------------------------

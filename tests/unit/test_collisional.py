@@ -9,6 +9,7 @@ from scipy import integrate
 
 from granimpact.errors import InputError
 from granimpact.models.collisional import (
+    poncelet_law,
     CollisionalModel,
     TipDrag,
     critical_slope,

@@ -179,7 +179,7 @@ def test_plot_and_convenience():
     assert ff.n_runs == 2 and ff.n_samples == 8000
     fig = ff.plot()
     assert len(fig.axes) == 3
-    assert set(ff.summary()) >= {"tau_d", "tail_scale", "tail_rate", "n_runs"}
+    assert set(ff.summary) >= {"tau_d", "tail_scale", "tail_rate", "n_runs"}
 
 
 def test_bad_input():
@@ -204,6 +204,7 @@ def _cli(*args):
     )
 
 
+@pytest.mark.slow  # a CLI subprocess (interpreter and imports: seconds)
 def test_cli_fluctuations(tmp_path):
     rng = np.random.default_rng(3)
     files = []
@@ -224,6 +225,7 @@ def test_cli_fluctuations(tmp_path):
     assert (out / "fluctuations.png").stat().st_size > 0
 
 
+@pytest.mark.slow  # a CLI subprocess (interpreter and imports: seconds)
 def test_cli_errors(tmp_path):
     assert _cli("fluctuations", str(tmp_path / "missing.csv"), "--json").returncode == 2
     p = tmp_path / "s.csv"

@@ -1,0 +1,57 @@
+"""Bed files: a settled bed (bodies, its configs and statistics) in the bed cache."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..errors import InputError
+from ..fileio import atomic_path
+
+BED_FORMAT = "granimpact-bed"
+BED_VERSION = 1
+BED_ARRAYS = ("pos", "vel", "omega", "radius", "mass", "kind")
+
+
+def default_cache_dir() -> Path:
+    """Bed cache: $GRANIMPACT_CACHE, else ~/.cache/granimpact/beds."""
+    env = os.environ.get("GRANIMPACT_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "granimpact" / "beds"
+
+
+def bed_path(cache_dir, key: str) -> Path:
+    """Where the bed with cache key ``key`` lives in ``cache_dir`` (None: the default cache)."""
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    return cache / f"bed-{key}.h5"
+
+
+def write_bed(path, arrays: dict, width: float, bed_config: dict, contact_config: dict,
+              stats: dict, key: str) -> Path:
+    """Write a bed file atomically (``arrays``: the `BED_ARRAYS` per body)."""
+    path = Path(path)
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"] = BED_FORMAT
+        f.attrs["version"] = BED_VERSION
+        f.attrs["bed_config"] = json.dumps(bed_config)
+        f.attrs["contact_config"] = json.dumps(contact_config)
+        f.attrs["stats"] = json.dumps(stats)
+        f.attrs["key"] = key
+        f.attrs["width"] = width
+        for name in BED_ARRAYS:
+            f.create_dataset(name, data=np.asarray(arrays[name]), track_times=False)
+    return path
+
+
+def read_bed(path) -> dict:
+    """The contents of a bed file: arrays, width, bed_config, contact_config, stats, key."""
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != BED_FORMAT:
+            raise InputError(f"{path} is not a granimpact bed file")
+        return {"arrays": {k: f[k][()] for k in BED_ARRAYS}, "width": float(f.attrs["width"]),
+                "bed_config": json.loads(f.attrs["bed_config"]),
+                "contact_config": json.loads(f.attrs["contact_config"]),
+                "stats": json.loads(f.attrs["stats"]), "key": str(f.attrs["key"])}
