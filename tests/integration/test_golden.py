@@ -40,12 +40,12 @@ def _same_attr(a, b) -> bool:
 @pytest.mark.slow
 @pytest.mark.parametrize("model", [1, 2])
 def test_run_file_bit_identical(model, tmp_path):
-    from granimpact.config import ImpactConfig; from granimpact.dem import prepare_bed, run_impact
+    import granimpact as gi
 
-    cfg = ImpactConfig.model_validate(BASE)
+    cfg = gi.ImpactConfig.model_validate(BASE)
     cfg = cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
-    bed = prepare_bed(cfg, cache_dir=tmp_path / "beds", threads=1)
-    new = run_impact(cfg, out=tmp_path / f"model{model}.h5", bed=bed).path
+    bed = gi.prepare_bed(cfg, cache_dir=tmp_path / "beds", threads=1)
+    new = gi.run_impact(cfg, out=tmp_path / f"model{model}.h5", bed=bed).path
     with h5py.File(DATA / f"golden_model{model}.h5", "r") as fo, h5py.File(new, "r") as fn:
         old_items, new_items = _walk(fo), _walk(fn)
         assert sorted(old_items) == sorted(new_items)

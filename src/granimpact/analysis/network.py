@@ -148,7 +148,6 @@ class Participation(Computed):
         return float(self._nstr[ok].sum() / self._nreg[ok].sum()) if ok.any() else math.nan
 
     @property
-
     def summary(self) -> dict:
         return {"P_mean": self.P_mean, "P_max": self.P_max, "P_pooled": self.P_pooled,
                 "n_frames_defined": int(np.isfinite(self._P).sum()), "threshold": self._thr,

@@ -323,7 +323,6 @@ class ForceFluctuations(Computed):
         return float(self.eta_pooled.std())
 
     @property
-
     def summary(self) -> dict:
         """The scalar results as a dict (the CLI's --json keys)."""
         return {

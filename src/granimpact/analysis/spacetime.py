@@ -131,7 +131,6 @@ class Front:
         return self.v_f * (np.asarray(t, float) - self._t0)
 
     @property
-
     def summary(self) -> dict:
         return {"v_f": self.v_f, "v_f_err": self.v_f_err, "v_f_err_ols": self.v_f_err_ols,
                 "t0": self.t0, "n_fit": self.n_fit, "front_method": self.method,
@@ -236,7 +235,6 @@ class Decay:
         return self.L_d_err_ols * self._inflate
 
     @property
-
     def summary(self) -> dict:
         return {"L_d": self.L_d, "L_d_err": self.L_d_err, "L_d_err_ols": self.L_d_err_ols,
                 "decay_amplitude": self.amplitude, "n_decay_fit": int(self._used.sum()),

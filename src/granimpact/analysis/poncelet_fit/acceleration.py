@@ -11,7 +11,7 @@ import numpy as np
 
 from ...errors import InputError
 from ._common import _bootstrap_weights, _nanstd, _new_figure, _ols_errors, _range_mask, _wls_lines
-from .data import UNIT_LABELS
+from .data import Labelled, UNIT_LABELS
 from .smoothing import Smoothing, _common_range, prepare
 
 
@@ -19,7 +19,7 @@ from .smoothing import Smoothing, _common_range, prepare
 # acceleration method
 # ==============================================================================================
 @dataclass
-class AccelerationFit:
+class AccelerationFit(Labelled):
     """f(z), h(z) from a against v^2 in depth bins (one point per trajectory and bin)."""
 
     z: np.ndarray
@@ -44,11 +44,6 @@ class AccelerationFit:
     method: str = "acceleration"
 
     @property
-    def labels(self):
-        return UNIT_LABELS[self.units]
-
-    @property
-
     def summary(self) -> dict:
         return {"f0": self.f0, "f0_err": self.f0_err, "k": self.k, "k_err": self.k_err,
                 "b": self.b, "b_err": self.b_err, "n_bins": int(np.sum(np.isfinite(self.f))),

@@ -78,7 +78,6 @@ class PonceletFit:
         return pd.DataFrame(rows)
 
     @property
-
     def summary(self) -> dict:
         ps = self.prepared
         methods = {}

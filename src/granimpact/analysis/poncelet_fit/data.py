@@ -24,6 +24,14 @@ UNIT_LABELS = {
 }
 
 
+class Labelled:
+    """Mixin of the result classes: ``labels``, the unit labels of their ``units``."""
+
+    @property
+    def labels(self) -> dict:
+        return UNIT_LABELS[self.units]
+
+
 def _units(units: str) -> str:
     u = str(units).upper()
     if u not in UNIT_LABELS:
@@ -35,7 +43,7 @@ def _units(units: str) -> str:
 # data containers and loaders
 # ==============================================================================================
 @dataclass
-class Trajectory:
+class Trajectory(Labelled):
     """One measured or simulated trajectory (raw, unsmoothed).
 
     t : time (s or tau_c), strictly increasing; z : depth (m or d), positive down, 0 at the surface;
@@ -85,10 +93,6 @@ class Trajectory:
             i = int(np.argmax(dt <= 0))
             raise InputError(f"{name}: time must be strictly increasing (t[{i + 1}] = "
                              f"{self.t[i + 1]} <= t[{i}] = {self.t[i]})")
-
-    @property
-    def labels(self):
-        return UNIT_LABELS[self.units]
 
 
 def from_arrays(t, z, v=None, a=None, *, mass, g, units="SI", label="") -> Trajectory:

@@ -12,7 +12,7 @@ import numpy as np
 from ...errors import InputError
 from ._common import _bootstrap_weights, _nanstd, _new_figure, _range_mask
 from .acceleration import _plot_fh
-from .data import UNIT_LABELS
+from .data import Labelled, UNIT_LABELS
 from .smoothing import Smoothing, _common_range, prepare
 
 
@@ -20,7 +20,7 @@ from .smoothing import Smoothing, _common_range, prepare
 # kinetic-energy method
 # ==============================================================================================
 @dataclass
-class EnergyFit:
+class EnergyFit(Labelled):
     """f(z), h(z) from K(z) = S(z) K_ref + Q(z) across trajectories (velocities only)."""
 
     z: np.ndarray
@@ -49,11 +49,6 @@ class EnergyFit:
     method: str = "energy"
 
     @property
-    def labels(self):
-        return UNIT_LABELS[self.units]
-
-    @property
-
     def summary(self) -> dict:
         return {"f0": self.f0, "f0_err": self.f0_err, "k": self.k, "k_err": self.k_err,
                 "b": self.b, "b_err": self.b_err, "reference": self.reference,

@@ -11,7 +11,7 @@ import numpy as np
 
 from ...errors import InputError
 from ._common import _new_figure
-from .data import MIN_DESCENT_POINTS, UNIT_LABELS
+from .data import Labelled, MIN_DESCENT_POINTS, UNIT_LABELS
 from .smoothing import Smoothing, prepare
 
 
@@ -19,7 +19,7 @@ from .smoothing import Smoothing, prepare
 # global fit of (f0, k, b)
 # ==============================================================================================
 @dataclass
-class GlobalFit:
+class GlobalFit(Labelled):
     """(f0, k, b) of f = f0 + k z, h = b fitted to v(z) of all trajectories at once."""
 
     f0: float
@@ -46,11 +46,6 @@ class GlobalFit:
     method: str = "global"
 
     @property
-    def labels(self):
-        return UNIT_LABELS[self.units]
-
-    @property
-
     def summary(self) -> dict:
         return {"f0": self.f0, "f0_err": self.f0_err, "k": self.k, "k_err": self.k_err,
                 "b": self.b, "b_err": self.b_err, "z_ref": self.z_ref, "rms_v": self.rms,

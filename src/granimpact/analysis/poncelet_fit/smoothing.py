@@ -10,7 +10,7 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from ...errors import InputError
-from .data import MIN_DESCENT_POINTS, Trajectory, TrajectorySet, UNIT_LABELS
+from .data import Labelled, MIN_DESCENT_POINTS, Trajectory, TrajectorySet, UNIT_LABELS
 
 
 # ==============================================================================================
@@ -78,7 +78,7 @@ class Descent:
 
 
 @dataclass
-class PreparedSet:
+class PreparedSet(Labelled):
     """The descents of a trajectory set, with the smoothing used."""
 
     descents: list
@@ -86,10 +86,6 @@ class PreparedSet:
     g: float
     units: str
     smoothing: dict
-
-    @property
-    def labels(self):
-        return UNIT_LABELS[self.units]
 
     def __len__(self):
         return len(self.descents)

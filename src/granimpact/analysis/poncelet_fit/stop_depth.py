@@ -11,7 +11,7 @@ import numpy as np
 
 from ...errors import InputError
 from ._common import _new_figure
-from .data import UNIT_LABELS
+from .data import Labelled, UNIT_LABELS
 from .smoothing import Smoothing, prepare
 
 
@@ -19,7 +19,7 @@ from .smoothing import Smoothing, prepare
 # stopping depth against impact energy
 # ==============================================================================================
 @dataclass
-class StopDepthFit:
+class StopDepthFit(Labelled):
     """z_stop = a ln(b' K0 + 1) + c over trajectories, and what it says about (f0, h).
 
     For f = f0 (k = 0), h = b the law gives exactly a = m/(2b), a b' = 1/(f0 - m g), c = 0, hence h_eff = m/(2a) and f0_eff = m g + 1/(a b'). With k > 0 the
@@ -46,11 +46,6 @@ class StopDepthFit:
     method: str = "stop_depth"
 
     @property
-    def labels(self):
-        return UNIT_LABELS[self.units]
-
-    @property
-
     def summary(self) -> dict:
         return {"a": self.a, "a_err": self.a_err, "b_prime": self.b_prime,
                 "b_prime_err": self.b_prime_err, "c": self.c, "c_err": self.c_err,

@@ -151,7 +151,6 @@ class ShapeReport:
     stability: Stability
 
     @property
-
     def summary(self) -> dict:
         st, d, m = self.stability, self.drag, self.model
         return {

@@ -71,7 +71,6 @@ class SeriesResult:
         return pd.DataFrame(self.rows)
 
     @property
-
     def summary(self) -> dict:
         return {"approximation": self.model.approximation, "B0": self.model.B0,
                 "s_c_tip": self.s_c_tip, "s_c_no_tip": self.s_c_no_tip,

@@ -140,7 +140,6 @@ class Shape:
         return ax.figure
 
     @property
-
     def summary(self) -> dict:
         """Geometric summary in SI units."""
         return {"shape": self.name, "area": self.area, "mass": self.mass,
