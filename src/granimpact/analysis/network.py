@@ -153,6 +153,15 @@ class Participation(Computed):
                 "n_frames_defined": int(np.isfinite(self._P).sum()), "threshold": self._thr,
                 "reference": self._ref, "slice_width": self._slice}
 
+    def to_frame(self):
+        """One row per frame: t, P, grains in the region and strong ones, r_front, f_ref."""
+        import pandas as pd
+
+        self._need()
+        return pd.DataFrame({"t": self._t, "P": self._P, "n_region": self._nreg,
+                             "n_strong": self._nstr, "r_front": self._rf,
+                             "reference_force": self._refs})
+
     def plot(self, ax=None):
         """P(t) (left axis) and the number of grains in the region (right axis)."""
         self._need()

@@ -345,6 +345,13 @@ class ForceFluctuations(Computed):
             "tail_rate_lsq": self.tail_rate_lsq,
         }
 
+    def to_frame(self):
+        """The pooled autocorrelation: one row per lag (tau_c) with acf."""
+        import pandas as pd
+
+        self._need()
+        return pd.DataFrame({"lag": self.lags, "acf": self.acf})
+
     def plot(self, ax=None):
         """Three panels: eta(t) of the first run, the pooled autocorrelation, the PDF (semi-log).
 

@@ -136,6 +136,12 @@ class Front:
                 "t0": self.t0, "n_fit": self.n_fit, "front_method": self.method,
                 "threshold": self.threshold}
 
+    def to_frame(self):
+        """One row per distance: r, arrival time (NaN: no arrival) and whether it was fitted."""
+        import pandas as pd
+
+        return pd.DataFrame({"r": self._r, "arrival": self._arr, "used": self._used})
+
     def plot(self, ax=None):
         fig, (a,) = axes(ax, 1)
         ok = np.isfinite(self._arr)
@@ -239,6 +245,12 @@ class Decay:
         return {"L_d": self.L_d, "L_d_err": self.L_d_err, "L_d_err_ols": self.L_d_err_ols,
                 "decay_amplitude": self.amplitude, "n_decay_fit": int(self._used.sum()),
                 "intensity": self._kind}
+
+    def to_frame(self):
+        """One row per distance: r, pulse intensity and whether it was fitted."""
+        import pandas as pd
+
+        return pd.DataFrame({"r": self._r, "intensity": self._I, "used": self._used})
 
     def plot(self, ax=None):
         fig, (a,) = axes(ax, 1)
@@ -403,6 +415,23 @@ class SpaceTime(Computed):
                 "r_max": self._r_max, "dr": self._dr, "kernel": self._kernel,
                 "kernel_width": self._kw, "normalize": self._norm, "origin": self._origin,
                 "distance": self._distance}
+
+    @property
+    def summary(self) -> dict:
+        """The map's settings and size (fits are in `front` and `decay`)."""
+        self._need()
+        return {**self.config(), "n_frames": int(self._t.size), "n_r": int(self._r.size),
+                "correlation_length": self.correlation_length}
+
+    def to_frame(self):
+        """The map in long form: one row per (t, r) with field, weight and grains in slice."""
+        import pandas as pd
+
+        self._need()
+        tt, rr = np.meshgrid(self._t, self._r, indexing="ij")
+        return pd.DataFrame({"t": tt.ravel(), "r": rr.ravel(), "field": self._field.ravel(),
+                             "weight": self._weight.ravel(),
+                             "n_in_slice": np.repeat(self._n_in, self._r.size)})
 
     def plot(self, ax=None, front: Front | None = None):
         """The map as an image (x: time, y: distance below the intruder); the fitted front dashed."""

@@ -69,6 +69,10 @@ class SweepOutcome:
     interrupted: bool = False
     bed_wall_s: float = 0.0  #: seconds spent preparing beds in this call (0 when all cached)
 
+    def to_frame(self) -> pd.DataFrame:
+        """The results table: one row per run."""
+        return self.results
+
     @property
     def summary(self) -> dict:
         """Counts, paths and wall time of the sweep (what `granimpact sweep --json` prints)."""

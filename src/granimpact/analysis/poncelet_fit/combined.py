@@ -10,6 +10,7 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from ..._util.plotting import save
+from ._common import _new_figure
 from ...errors import InputError
 from .acceleration import AccelerationFit, fit_acceleration
 from .data import UNIT_LABELS
@@ -88,6 +89,27 @@ class PonceletFit:
         return {"units": ps.units, "unit_labels": UNIT_LABELS[ps.units],
                 "n_trajectories": len(ps), "mass": ps.mass, "g": ps.g,
                 "smoothing": ps.smoothing, "methods": methods, "skipped": dict(self.skipped)}
+
+    def plot(self, ax=None):
+        """f(z) and h(z) of every method that ran, on two shared axes."""
+        fig, axs = _new_figure(ax, 1, 2, figsize=(10.0, 4.0))
+        L = UNIT_LABELS[self.units]
+        for name, res in (("acceleration", self.acceleration), ("energy", self.energy)):
+            if res is not None:
+                axs[0].plot(res.z, res.f, "o-", ms=3, label=name)
+                axs[1].plot(res.z, res.h, "o-", ms=3, label=name)
+        if self.global_ is not None:
+            for a, (f0, k) in zip(axs, ((self.global_.f0, self.global_.k), (self.global_.b, 0.0))):
+                lim = a.get_xlim() if a.lines else (0.0, 1.0)
+                z = np.linspace(*lim, 2)
+                a.plot(z, f0 + k * z, "k--", label="global")
+        axs[0].set_xlabel(f"z [{L['z']}]")
+        axs[0].set_ylabel(f"f [{L['f']}]")
+        axs[1].set_xlabel(f"z [{L['z']}]")
+        axs[1].set_ylabel(f"h [{L['h']}]")
+        for a in axs:
+            a.legend(frameon=False, fontsize=8)
+        return fig
 
     def save(self, out_dir, dpi: int = 110) -> list:
         """Write the tables (CSV) and plots (PNG) into ``out_dir`` atomically; returns the paths."""
