@@ -74,3 +74,22 @@ def test_poncelet_fit_result():
     assert len(fit.to_frame()) >= 2 and len(fit.to_frame("trajectories")) == 4
     assert fit.plot().axes
     assert math.isfinite(fit.global_.b)
+
+
+def test_every_study_is_in_the_one_registry():
+    from granimpact.studies.registry import STUDIES, get_study
+
+    for name in ("speeds", "restitution", "friction", "propagation"):
+        assert get_study(name).name == name
+    assert set(STUDIES) >= {"speeds", "restitution", "friction", "propagation"}
+    with pytest.raises(gi.InputError, match="unknown study"):
+        gi.reproduce("no-such-study")
+
+
+def test_an_option_a_study_cannot_use_is_refused(tmp_path):
+    # the propagation study repeats over bed seeds; drop positions do not apply to it
+    with pytest.raises(gi.InputError, match="vary"):
+        gi.reproduce("propagation", tmp_path, vary="x")
+    with pytest.raises(gi.InputError, match="vary"):
+        gi.reproduce("speeds", tmp_path, vary="diagonal")
+    assert not any(tmp_path.iterdir())  # refused before anything ran or was written
