@@ -210,7 +210,7 @@ def config_hash(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def load_toml(path) -> ImpactConfig:
+def load_toml(path: str | Path) -> ImpactConfig:
     """Read an `ImpactConfig` from a TOML file; bad values and unknown keys raise InputError."""
     from pydantic import ValidationError
 
@@ -222,7 +222,7 @@ def load_toml(path) -> ImpactConfig:
         raise InputError(f"{path}: " + describe_validation(exc)) from None
 
 
-def read_toml(path, what: str = "file") -> dict:
+def read_toml(path: str | Path, what: str = "file") -> dict:
     """Parse a TOML file; a missing or malformed file raises InputError naming it."""
     path = Path(path)
     try:

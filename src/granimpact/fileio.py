@@ -9,7 +9,7 @@ from pathlib import Path
 
 
 @contextlib.contextmanager
-def atomic_path(target, suffix: str = ".tmp"):
+def atomic_path(target: str | Path, suffix: str = ".tmp"):
     """Yield a temporary path next to ``target``; rename it onto ``target`` on success.
 
     On an exception the temporary file is removed, so a half-written file never carries the
@@ -36,6 +36,6 @@ def _umask() -> int:
     return mask
 
 
-def write_text_atomic(target, text: str) -> None:
+def write_text_atomic(target: str | Path, text: str) -> None:
     with atomic_path(target) as tmp:
         tmp.write_text(text)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from ..kinds import GRAIN, INTRUDER, WALL
 
 import numpy as np
@@ -76,7 +78,7 @@ def plot_grains(pos, radius, kind, value=None, width=None, ax=None, cmap="infern
     return fig
 
 
-def save(fig, path, formats=("png",), dpi: float | None = 150) -> list:
+def save(fig, path: str | Path, formats=("png",), dpi: float | None = 150) -> list:
     """Save ``fig`` atomically as ``path`` with each suffix of ``formats``; returns the paths
     written. ``dpi`` None keeps the figure's own resolution. The one figure-saving routine."""
     from pathlib import Path

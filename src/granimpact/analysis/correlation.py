@@ -193,7 +193,7 @@ def force_signal(run, component: str = "fy", until_stop: bool = True):
     return t, F
 
 
-def read_signal(path, component: str = "fy", until_stop: bool = True):
+def read_signal(path: str | Path, component: str = "fy", until_stop: bool = True):
     """(t, F) from a file: ``.csv`` (columns t and F, or t and fy, else the first two columns),
     ``.npz`` (arrays ``t`` and ``F``), otherwise a DEM run file via :func:`force_signal`."""
     p = Path(path)

@@ -122,7 +122,7 @@ def frames_from_run(run, quantity: str = "force", indices=None, t_min: float | N
     return frames
 
 
-def read_frames(path, quantity: str = "force", t_min=None, t_max=None) -> list[Frame]:
+def read_frames(path: str | Path, quantity: str = "force", t_min=None, t_max=None) -> list[Frame]:
     """Frames from a ``.npz`` (arrays t (F,), pos (F,N,2), value (F,N), intruder_pos (F,2),
     optional intruder_radius and width scalars) or from a DEM run file."""
     p = Path(path)

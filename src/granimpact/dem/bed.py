@@ -38,13 +38,13 @@ class Bed:
     def surface_height(self) -> float:
         return self.stats["surface_height"]
 
-    def save(self, path) -> Path:
+    def save(self, path: str | Path) -> Path:
         st = self.state
         return write_bed(path, {k: getattr(st, k) for k in BED_ARRAYS}, st.width,
                          self.config.model_dump(), self.contact.model_dump(), self.stats, self.key)
 
     @classmethod
-    def load(cls, path) -> "Bed":
+    def load(cls, path: str | Path) -> "Bed":
         d = read_bed(path)
         state = State(width=d["width"], **d["arrays"])
         return cls(state, BedConfig.model_validate(d["bed_config"]),
@@ -210,7 +210,7 @@ def bed_statistics(state: State, contacts: dict, wall_diameter: float = 1.0,
 
 
 # -- the cached entry point -------------------------------------------------------------
-def prepare_bed(cfg: ImpactConfig, cache_dir=None, threads: int | None = 0, progress=None,
+def prepare_bed(cfg: ImpactConfig, cache_dir: str | Path | None = None, threads: int | None = 0, progress=None,
                 use_cache: bool = True) -> Bed:
     """The settled bed for ``cfg`` (bed, contact, dt, skin), from the cache when present."""
     key = cfg.bed_key()

@@ -83,7 +83,7 @@ def first_zero_crossing(t, v, z, t_from=0.0):
     return float(t[k] + w * (t[k + 1] - t[k])), float(z[k] + w * (z[k + 1] - z[k]))
 
 
-def run_impact(cfg: ImpactConfig, out=None, bed: Bed | None = None, cache_dir=None,
+def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None = None, cache_dir: str | Path | None = None,
                threads: int | None = None, progress=None, csv: bool = True) -> ImpactResult:
     """Drop the intruder of ``cfg`` on its bed and integrate until ``cfg.run.t_max`` after
     first contact (or rest, if ``cfg.run.stop_at_rest``).

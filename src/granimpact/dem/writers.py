@@ -14,11 +14,14 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import TYPE_CHECKING, Callable, Protocol
 
 import numpy as np
 
 from ..io.checkpoint import write_checkpoint
+
+if TYPE_CHECKING:
+    from .simulation import Simulation
 
 TIME_EPS = 1e-9  # tau_c: a time threshold counts as reached within round-off
 
@@ -62,7 +65,7 @@ class Callback:
         self.fn = fn
         self.trigger = Periodic(trigger) if isinstance(trigger, int) else trigger
 
-    def write(self, sim) -> None:
+    def write(self, sim: Simulation) -> None:
         self.fn(sim)
 
 
@@ -73,7 +76,7 @@ class StopWhen:
         self.fn, self.reason = fn, reason
         self.trigger = Periodic(trigger) if isinstance(trigger, int) else trigger
 
-    def check(self, sim) -> str | None:
+    def check(self, sim: Simulation) -> str | None:
         return self.reason if self.fn(sim) else None
 
 
@@ -89,7 +92,7 @@ class ImpactRecorder:
         self.t_contact: float | None = None
         self.y_ref: float | None = None
 
-    def write(self, sim) -> None:
+    def write(self, sim: Simulation) -> None:
         s, i = sim.state, self.index
         t = s.time
         f = s.force[i]
@@ -120,7 +123,7 @@ class SnapshotWriter:
     def __init__(self, run_writer, trigger: Trigger):
         self.out, self.trigger = run_writer, trigger
 
-    def write(self, sim) -> None:
+    def write(self, sim: Simulation) -> None:
         s = sim.state
         ct = sim.contacts()
         load, stress = sim.body_loads(ct)
@@ -135,7 +138,7 @@ class CheckpointWriter:
         self.path, self.config_json, self.trigger = path, config_json, trigger
         self.last_good: dict | None = None
 
-    def write(self, sim) -> None:
+    def write(self, sim: Simulation) -> None:
         sim.check_health()
         self.last_good = sim.checkpoint_arrays()
         self.save()
@@ -154,7 +157,7 @@ class StopWithoutContact:
     def __init__(self, recorder: ImpactRecorder, t_limit: float):
         self.rec, self.t_limit, self.trigger = recorder, float(t_limit), recorder.trigger
 
-    def check(self, sim) -> str | None:
+    def check(self, sim: Simulation) -> str | None:
         if self.rec.t_contact is None and self.rec.time > self.t_limit:
             return self.reason
         return None
@@ -171,7 +174,7 @@ class StopAtRest:
         self.trigger = recorder.trigger
         self.since: float | None = None
 
-    def check(self, sim) -> str | None:
+    def check(self, sim: Simulation) -> str | None:
         if self.rec.t_contact is None:
             return None
         t = self.rec.time
@@ -192,7 +195,7 @@ class StopAfterContact:
     def __init__(self, recorder: ImpactRecorder, t_max: float, dt: float):
         self.rec, self.t_max, self.dt, self.trigger = recorder, float(t_max), float(dt), recorder.trigger
 
-    def check(self, sim) -> str | None:
+    def check(self, sim: Simulation) -> str | None:
         tc = self.rec.t_contact
         if tc is not None and self.rec.time - tc >= self.t_max - 0.5 * self.dt:
             return self.reason

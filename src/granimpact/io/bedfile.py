@@ -23,13 +23,13 @@ def default_cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "granimpact" / "beds"
 
 
-def bed_path(cache_dir, key: str) -> Path:
+def bed_path(cache_dir: str | Path | None, key: str) -> Path:
     """Where the bed with cache key ``key`` lives in ``cache_dir`` (None: the default cache)."""
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     return cache / f"bed-{key}.h5"
 
 
-def write_bed(path, arrays: dict, width: float, bed_config: dict, contact_config: dict,
+def write_bed(path: str | Path, arrays: dict, width: float, bed_config: dict, contact_config: dict,
               stats: dict, key: str) -> Path:
     """Write a bed file atomically (``arrays``: the `BED_ARRAYS` per body)."""
     path = Path(path)
@@ -46,7 +46,7 @@ def write_bed(path, arrays: dict, width: float, bed_config: dict, contact_config
     return path
 
 
-def read_bed(path) -> dict:
+def read_bed(path: str | Path) -> dict:
     """The contents of a bed file: arrays, width, bed_config, contact_config, stats, key."""
     with h5py.File(path, "r") as f:
         if f.attrs.get("format") != BED_FORMAT:

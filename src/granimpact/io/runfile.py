@@ -200,6 +200,6 @@ class Run:
             yield self.snapshot(k)
 
 
-def load_run(path) -> Run:
+def load_run(path: str | Path) -> Run:
     """Read a run file back into arrays (one call)."""
     return Run(path)

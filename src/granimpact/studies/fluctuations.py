@@ -90,7 +90,7 @@ def pulse_decay_lengths(st, t_force, force, tau_d: float, v_f: float, r_range,
     return out
 
 
-def fluctuation_statistics(runs: Sequence, out=None, tail_min: float = 1.0, order: int = 3,
+def fluctuation_statistics(runs: Sequence, out: str | Path | None = None, tail_min: float = 1.0, order: int = 3,
                            min_frames: int = 20, max_frame_spacing: float = 1.0,
                            r_fit: tuple[float, float] = (R_FIT_MIN, 20.0),
                            n_pulses: int = 8) -> dict:
@@ -248,8 +248,8 @@ def fluctuation_statistics(runs: Sequence, out=None, tail_min: float = 1.0, orde
     return result
 
 
-def make_fluctuation_runs(out, speeds=(0.3, 0.7, 1.0), t_max: float = 30.0,
-                          snapshot_every: float = 0.5, cache_dir=None, threads=None,
+def make_fluctuation_runs(out: str | Path, speeds=(0.3, 0.7, 1.0), t_max: float = 30.0,
+                          snapshot_every: float = 0.5, cache_dir: str | Path | None = None, threads=None,
                           base: ImpactConfig | None = None, scheduler: str | None = None,
                           workers: int | None = None, progress=None) -> list[Path]:
     """Short impacts with dense snapshots on the default bed (6000 grains, alpha = 1), for L_d

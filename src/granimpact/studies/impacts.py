@@ -185,9 +185,9 @@ class Study:
     condition_columns: dict = field(default_factory=dict)  # stats column -> dotted key
     colorbar: str | None = None
 
-    def run(self, out=None, *, quick: bool = False, repeats: int | None = None,
+    def run(self, out: str | Path | None = None, *, quick: bool = False, repeats: int | None = None,
             vary: str | None = None, scheduler: str | None = None, workers: int | None = None,
-            threads: int | None = None, cache_dir=None, progress=None) -> dict:
+            threads: int | None = None, cache_dir: str | Path | None = None, progress=None) -> dict:
         """Run (or resume) this study through the sweep runner; see `run_depth_study`."""
         return run_depth_study(self.name, out, quick=quick, repeats=repeats, vary=vary or "x",
                                scheduler=scheduler, workers=workers, threads=threads,
@@ -293,9 +293,9 @@ def study_spec(name: str, quick: bool = False, repeats: int | None = None, vary:
     return study, spec, conds
 
 
-def run_depth_study(name: str, out=None, quick: bool = False, repeats: int | None = None,
+def run_depth_study(name: str, out: str | Path | None = None, quick: bool = False, repeats: int | None = None,
                     vary: str = "x", scheduler: str | None = None, workers: int | None = None,
-              threads: int | None = None, cache_dir=None, progress=None) -> dict:
+              threads: int | None = None, cache_dir: str | Path | None = None, progress=None) -> dict:
     """Run (or resume) a study and write its figure, tables and report; returns a summary."""
     t0 = time.perf_counter()
     study, spec, conds = study_spec(name, quick, repeats, vary)

@@ -175,7 +175,7 @@ def collision_force(k: float, alpha: float, v0: float) -> float:
     return float(k * max_overlap(k, alpha, 0.5, v0) ** alpha)
 
 
-def analyse_run(path, r_fit_max: float | None = None, p_threshold: float = P_THRESHOLD,
+def analyse_run(path: str | Path, r_fit_max: float | None = None, p_threshold: float = P_THRESHOLD,
                 front_threshold: float = 0.5, kernel_width: float = 1.0) -> dict:
     """v_f (lab frame), its co-moving estimate, P, P_bed, L_d and the theory numbers of a run
     file with dense snapshots (see the module docstring). Units: d, tau_c."""
@@ -270,7 +270,7 @@ def study_jobs(planned: Sequence[PlannedRun]) -> list[Job]:
 
 
 def run_propagation(out: Path, quick: bool = False, seeds: int | None = None,
-                    threads: int | None = None, cache_dir=None,
+                    threads: int | None = None, cache_dir: str | Path | None = None,
                     progress: Callable[[int, int, str], None] | SweepProgress | None = None,
                     size: str | None = None, keep_runs: bool = True,
                     scheduler: str | None = None, workers: int | None = None) -> dict:
@@ -399,9 +399,9 @@ class PropagationStudy:
     name = "propagation"
     title = "Front speed and participation of alpha = 1.4 impacts against M'"
 
-    def run(self, out=None, *, quick: bool = False, repeats: int | None = None,
+    def run(self, out: str | Path | None = None, *, quick: bool = False, repeats: int | None = None,
             vary: str | None = None, scheduler: str | None = None, workers: int | None = None,
-            threads: int | None = None, cache_dir=None, progress=None) -> dict:
+            threads: int | None = None, cache_dir: str | Path | None = None, progress=None) -> dict:
         """Run (or resume) the study; ``repeats`` are bed seeds per material, so ``vary``
         may only be 'seed' (every bed gets every speed; drop positions do not apply)."""
         if vary not in (None, "seed"):

@@ -10,6 +10,8 @@ study cannot use is refused with InputError (exit 2), never ignored.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -40,9 +42,9 @@ class Runnable(Protocol):
     name: str
     title: str
 
-    def run(self, out=None, *, quick: bool = False, repeats: int | None = None,
+    def run(self, out: str | Path | None = None, *, quick: bool = False, repeats: int | None = None,
             vary: str | None = None, scheduler: str | None = None, workers: int | None = None,
-            threads: int | None = None, cache_dir=None, progress=None) -> dict: ...
+            threads: int | None = None, cache_dir: str | Path | None = None, progress=None) -> dict: ...
 
 
 STUDIES: dict[str, Runnable] = {}
@@ -61,7 +63,7 @@ def get_study(name: str) -> Runnable:
     return STUDIES[name]
 
 
-def reproduce(name: str, out=None, **options) -> dict:
+def reproduce(name: str, out: str | Path | None = None, **options) -> dict:
     """Run (or resume) the study ``name`` and write its figures, tables and report; returns
     its summary. ``options``: quick, repeats, vary, scheduler, workers, threads, cache_dir,
     progress (see each study's ``run``)."""

@@ -119,10 +119,10 @@ def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
 
-def run_sweep(spec: SweepSpec, out=None, *, scheduler: str | None = None, client=None,
+def run_sweep(spec: SweepSpec, out: str | Path | None = None, *, scheduler: str | None = None, client=None,
               workers: int | None = None, threads: int | None = None,
               retries: int | None = None, retry_failed: bool = False,
-              cache_dir=None, progress: "SweepProgress | None" = None, throttle: bool | None = None,
+              cache_dir: str | Path | None = None, progress: "SweepProgress | None" = None, throttle: bool | None = None,
               on_result: Callable[[dict], Any] | None = None) -> SweepOutcome:
     """Run every unfinished run of ``spec`` on Dask and write the results table.
 

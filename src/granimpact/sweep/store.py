@@ -79,7 +79,7 @@ def effective_params(cfg: ImpactConfig) -> dict:
     return _flatten(d)
 
 
-def results_table(spec: SweepSpec, out) -> pd.DataFrame:
+def results_table(spec: SweepSpec, out: str | Path) -> pd.DataFrame:
     """One row per run of ``spec`` from the files in ``out/runs`` (pending runs included)."""
     runs_dir = Path(out) / "runs"
     rows = []
@@ -116,7 +116,7 @@ def results_table(spec: SweepSpec, out) -> pd.DataFrame:
     return frame
 
 
-def write_results(spec: SweepSpec, out) -> tuple[pd.DataFrame, Path, Path]:
+def write_results(spec: SweepSpec, out: str | Path) -> tuple[pd.DataFrame, Path, Path]:
     out = Path(out)
     frame = results_table(spec, out)
     pq, csv = out / "results.parquet", out / "results.csv"

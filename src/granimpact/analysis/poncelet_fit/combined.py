@@ -111,7 +111,7 @@ class PonceletFit:
             a.legend(frameon=False, fontsize=8)
         return fig
 
-    def save(self, out_dir, dpi: int = 110) -> list:
+    def save(self, out_dir: str | Path, dpi: int = 110) -> list:
         """Write the tables (CSV) and plots (PNG) into ``out_dir`` atomically; returns the paths."""
         from ...fileio import atomic_path
 

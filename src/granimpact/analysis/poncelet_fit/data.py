@@ -103,7 +103,7 @@ def from_arrays(t, z, v=None, a=None, *, mass, g, units="SI", label="") -> Traje
 _DEFAULT_COLUMNS = {"t": ("t", "time"), "z": ("z", "depth"), "v": ("v", "vz"), "a": ("a", "az")}
 
 
-def load_csv(path, *, mass, g, units="SI", columns: Optional[dict] = None, t_scale=1.0,
+def load_csv(path: str | Path, *, mass, g, units="SI", columns: Optional[dict] = None, t_scale=1.0,
              z_scale=1.0, z_offset=0.0, use_measured=True, label=None) -> Trajectory:
     """Load one trajectory from a CSV file with a header row.
 
@@ -156,7 +156,7 @@ def load_csv(path, *, mass, g, units="SI", columns: Optional[dict] = None, t_sca
                       label=label or path.stem)
 
 
-def load_runfile(path, use_measured=True) -> Trajectory:
+def load_runfile(path: str | Path, use_measured=True) -> Trajectory:
     """Load a DEM run file (NAME.h5) through ``granimpact.dem.runfile.load_run`` (DEM units)."""
     try:
         from ...io.runfile import load_run

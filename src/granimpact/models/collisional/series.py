@@ -161,7 +161,7 @@ class SeriesResult:
         fig.tight_layout()
         return fig
 
-    def write(self, out) -> list[Path]:
+    def write(self, out: str | Path) -> list[Path]:
         """Write series.csv, series.json and the plots into folder ``out`` atomically."""
         from ..._util.plotting import save
         from ...fileio import atomic_path
