@@ -50,3 +50,17 @@ def check_choice(name: str, value, choices):
     if value not in choices:
         raise InputError(f"{name}: must be one of {list(choices)}, got {value!r}")
     return value
+
+
+def check_positive(name: str, value, allow_zero: bool = False):
+    """``value`` (a number or an array) finite and > 0 (>= 0 with ``allow_zero``); returns a
+    float for a scalar, else a float array."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: must be a number, got {value!r}") from None
+    ok = np.all(arr >= 0) if allow_zero else np.all(arr > 0)
+    if not (np.all(np.isfinite(arr)) and ok):
+        raise InputError(f"{name}: must be finite and {'>= 0' if allow_zero else '> 0'}, "
+                         f"got {value}")
+    return arr if arr.ndim else float(arr)

@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import gamma
 
+from .._util.validation import check_positive
 from ..errors import InputError
 from ..units import UnitSystem
 
@@ -63,13 +64,6 @@ def _check_alpha(alpha) -> float:
     if not (math.isfinite(alpha) and 0.0 < alpha <= 10.0):
         raise InputError(f"alpha: force-law exponent must be in (0, 10], got {alpha}")
     return alpha
-
-
-def _check_positive(name: str, value) -> np.ndarray | float:
-    arr = np.asarray(value, dtype=float)
-    if not np.all(np.isfinite(arr)) or not np.all(arr > 0):
-        raise InputError(f"{name}: must be finite and > 0, got {value}")
-    return arr if arr.ndim else float(arr)
 
 
 def _check_convention(convention: str) -> str:
@@ -108,17 +102,17 @@ def C(alpha: float, convention: str = "a") -> float:
 
 def v_b(E_star, density):
     """Bulk sound speed ``v_b = sqrt(E*/rho)`` (SI: Pa, kg/m^3 -> m/s)."""
-    E_star = _check_positive("E_star", E_star)
-    density = _check_positive("density", density)
+    E_star = check_positive("E_star", E_star)
+    density = check_positive("density", density)
     return np.sqrt(E_star / density)
 
 
 def t_c(alpha: float, v0, v_b, d, convention: str = "a"):
     """Collision time ``t_c = d v0^((1-a)/(1+a)) v_b^(-2/(a+1)) C(a)`` (any consistent units)."""
     alpha = _check_alpha(alpha)
-    v0 = _check_positive("v0", v0)
-    v_b = _check_positive("v_b", v_b)
-    d = _check_positive("d", d)
+    v0 = check_positive("v0", v0)
+    v_b = check_positive("v_b", v_b)
+    d = check_positive("d", d)
     return d * v0 ** ((1.0 - alpha) / (1.0 + alpha)) * v_b ** (-2.0 / (alpha + 1.0)) * C(alpha, convention)
 
 
@@ -142,17 +136,17 @@ def front_speed_scaling(
 
 def m_prime(v0, t_c, d=1.0):
     """Mach-like number ``M' = v0 t_c / d``."""
-    v0 = _check_positive("v0", v0)
-    t_c = _check_positive("t_c", t_c)
-    d = _check_positive("d", d)
+    v0 = check_positive("v0", v0)
+    t_c = check_positive("t_c", t_c)
+    d = check_positive("d", d)
     return v0 * t_c / d
 
 
 def m_prime_material(alpha: float, v0, v_b, convention: str = "a"):
     """``M' = C(alpha) (v0/v_b)^(2/(alpha+1))`` (equal to m_prime(v0, t_c(...), d))."""
     alpha = _check_alpha(alpha)
-    v0 = _check_positive("v0", v0)
-    v_b = _check_positive("v_b", v_b)
+    v0 = check_positive("v0", v0)
+    v_b = check_positive("v_b", v_b)
     return C(alpha, convention) * (v0 / v_b) ** (2.0 / (alpha + 1.0))
 
 
@@ -164,9 +158,9 @@ def m_prime_material(alpha: float, v0, v_b, convention: str = "a"):
 def max_overlap(k, alpha, reduced_mass, v_rel):
     """Largest approach of an undamped collision: ``mu v^2/2 = k x_m^(a+1)/(a+1)``."""
     alpha = _check_alpha(alpha)
-    k = _check_positive("k", k)
-    mu = _check_positive("reduced_mass", reduced_mass)
-    v = _check_positive("v_rel", v_rel)
+    k = check_positive("k", k)
+    mu = check_positive("reduced_mass", reduced_mass)
+    v = check_positive("v_rel", v_rel)
     return ((alpha + 1.0) * mu * v**2 / (2.0 * k)) ** (1.0 / (alpha + 1.0))
 
 
@@ -187,13 +181,13 @@ def v_b_dem(stiffness, alpha: float | None = None):
 
     ``alpha`` is accepted for symmetry and does not enter (k carries the units m d^(1-a)/tau_c^2).
     """
-    k = _check_positive("stiffness", stiffness)
+    k = check_positive("stiffness", stiffness)
     return np.sqrt(math.pi * k / 4.0)
 
 
 def stiffness_from_v_b(v_b_dem_value):
     """Inverse of :func:`v_b_dem`: ``k = 4 v_b^2 / pi`` in m d^(1-alpha)/tau_c^2."""
-    vb = _check_positive("v_b", v_b_dem_value)
+    vb = check_positive("v_b", v_b_dem_value)
     return 4.0 * vb**2 / math.pi
 
 
@@ -213,8 +207,8 @@ def stiffness_for_m_prime(m_prime_target, v0, alpha: float, convention: str = "a
     For alpha = 1, M' = v0 needs k = pi^2/2 (the default DEM stiffness).
     """
     alpha = _check_alpha(alpha)
-    mp = _check_positive("m_prime", m_prime_target)
-    v0 = _check_positive("v0", v0)
+    mp = check_positive("m_prime", m_prime_target)
+    v0 = check_positive("v0", v0)
     vb = v0 * (C(alpha, convention) / mp) ** ((alpha + 1.0) / 2.0)
     return stiffness_from_v_b(vb)
 
@@ -273,9 +267,9 @@ class DemContact:
 
 def grain_mass(density: float, diameter: float, thickness: float) -> float:
     """Mass of a disk of diameter d and thickness w: ``rho pi d^2 w / 4`` (kg)."""
-    density = _check_positive("density", density)
-    diameter = _check_positive("diameter", diameter)
-    thickness = _check_positive("thickness", thickness)
+    density = check_positive("density", density)
+    diameter = check_positive("diameter", diameter)
+    thickness = check_positive("thickness", thickness)
     return density * math.pi * diameter**2 / 4.0 * thickness
 
 
@@ -308,11 +302,11 @@ def material_to_dem(
     -------
     DemContact with ``stiffness = E* w tau_c^2 / m = (4/pi)(v_b tau_c/d)^2``.
     """
-    E_star = float(_check_positive("E_star", E_star))
+    E_star = float(check_positive("E_star", E_star))
     alpha = _check_alpha(alpha)
     m = grain_mass(density, diameter, thickness)
-    k_n = float(_check_positive("k_n", k_n))
-    g = float(_check_positive("g", g))
+    k_n = float(check_positive("k_n", k_n))
+    g = float(check_positive("g", g))
     units = UnitSystem(d=float(diameter), k_n=k_n, g=g, grain_mass=m)
     k = E_star * float(thickness) * units.tau_c**2 / m
     vb = float(v_b(E_star, density)) / units.velocity
@@ -329,7 +323,7 @@ def dem_to_material(
     g: float = 9.81,
 ) -> float:
     """Inverse of :func:`material_to_dem`: the E* (Pa) whose plate law gives DEM stiffness k."""
-    k = float(_check_positive("stiffness", stiffness))
+    k = float(check_positive("stiffness", stiffness))
     _check_alpha(alpha)
     m = grain_mass(density, diameter, thickness)
     units = UnitSystem(d=float(diameter), k_n=float(k_n), g=float(g), grain_mass=m)

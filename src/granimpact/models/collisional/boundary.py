@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import integrate, optimize
 
+from ..._util.validation import check_positive
 from ...errors import InputError
 
 
@@ -24,18 +25,6 @@ def rotate(x, z, theta: float):
     """Rotate points (or tangent vectors) by ``theta`` (rad) about ŷ."""
     c, s = math.cos(theta), math.sin(theta)
     return x * c + z * s, -x * s + z * c
-
-
-def _positive(name: str, value, allow_zero: bool = False) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}: must be a number, got {value!r}") from None
-    ok = value >= 0 if allow_zero else value > 0
-    if not (math.isfinite(value) and ok):
-        rng = ">= 0" if allow_zero else "> 0"
-        raise InputError(f"{name}: must be finite and {rng}, got {value}")
-    return value
 
 
 # --------------------------------------------------------------------------------------------

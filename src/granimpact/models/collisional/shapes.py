@@ -20,10 +20,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import integrate, optimize
 
+from ..._util.validation import check_positive
 from ...errors import InputError
 from .boundary import (  # noqa: F401  (re-exported: the public names of this topic)
     BRONZE_AREAL_DENSITY, Curve, EllipseArc, LowerPart, PAPER_TIP_RADIUS, Segment, eval_lower,
-    lower_parts, rotate, _positive
+    lower_parts, rotate
 )
 
 
@@ -56,11 +57,11 @@ class Shape:
         cx, cz = mom[1] / area, mom[2] / area
         self.area, self.com = area, np.array([cx, cz])
         if mass is not None:
-            self.mass = _positive("mass", mass)
+            self.mass = check_positive("mass", mass)
             self.areal_density = self.mass / area
         else:
             rho = BRONZE_AREAL_DENSITY if areal_density is None else areal_density
-            self.areal_density = _positive("areal_density", rho)
+            self.areal_density = check_positive("areal_density", rho)
             self.mass = self.areal_density * area
         polar = mom[3] + mom[4] - area * (cx**2 + cz**2)
         self.inertia = float(self.areal_density * polar)
@@ -153,7 +154,7 @@ class Circle(Shape):
     name = "circle"
 
     def __init__(self, diameter, mass=None, areal_density=None):
-        self.diameter = _positive("diameter", diameter)
+        self.diameter = check_positive("diameter", diameter)
         R = self.diameter / 2
         super().__init__([EllipseArc((0.0, 0.0), R, R, 0.0, 2 * math.pi)], mass, areal_density)
 
@@ -167,9 +168,9 @@ class Ogive(Shape):
     name = "ogive"
 
     def __init__(self, aspect, width, tail=0.0, mass=None, areal_density=None):
-        self.aspect = _positive("aspect", aspect)
-        self.diameter = _positive("width", width)
-        self.tail = _positive("tail", tail, allow_zero=True)
+        self.aspect = check_positive("aspect", aspect)
+        self.diameter = check_positive("width", width)
+        self.tail = check_positive("tail", tail, allow_zero=True)
         self.b = self.diameter / 2
         self.a = self.aspect * self.b
         b, L = self.b, self.tail
@@ -212,16 +213,16 @@ class Triangle(Shape):
 
     def __init__(self, slope, width, tail=None, area=None, tip_radius=PAPER_TIP_RADIUS,
                  mass=None, areal_density=None):
-        self.slope = _positive("slope", slope, allow_zero=True)
+        self.slope = check_positive("slope", slope, allow_zero=True)
         self.half_angle = math.atan2(1.0, self.slope)  # rad; not the force-law exponent alpha
-        W = self.W = _positive("width", width)
-        r = self.tip_radius = _positive("tip_radius", tip_radius, allow_zero=True)
+        W = self.W = check_positive("width", width)
+        r = self.tip_radius = check_positive("tip_radius", tip_radius, allow_zero=True)
         H, arc, cut = _triangle_nose(self.slope, W, r)
         self.nose_area = self.slope * W * W / 4 - cut
         if (tail is None) == (area is None):
             raise InputError("triangle: give exactly one of tail (m) or area (m^2)")
         if area is not None:
-            area = _positive("area", area)
+            area = check_positive("area", area)
             L = (area - self.nose_area) / W
             if L < -1e-12 * W:
                 raise InputError(f"area: {area} m^2 cannot fit the nose (area {self.nose_area:.6g} "
@@ -229,7 +230,7 @@ class Triangle(Shape):
                                  "nose area, or lower the slope")
             L = max(L, 0.0)
         else:
-            L = _positive("tail", tail, allow_zero=True)
+            L = check_positive("tail", tail, allow_zero=True)
         self.tail = L
         sharp = [(-W / 2, 0.0), (0.0, H), (W / 2, 0.0)]
         top = [(W / 2, -L), (-W / 2, -L)] if L > 0 else []
@@ -299,8 +300,8 @@ class Profile(Shape):
     name = "profile"
 
     def __init__(self, C, width, tail=0.0, dC=None, mass=None, areal_density=None):
-        W = self.W = _positive("width", width)
-        L = _positive("tail", tail, allow_zero=True)
+        W = self.W = check_positive("width", width)
+        L = check_positive("tail", tail, allow_zero=True)
         self.C, self.dC = C, dC
         xs = np.linspace(-W / 2, W / 2, 401)
         zs = np.asarray(C(xs), float) + 0.0 * xs
