@@ -26,6 +26,27 @@ def gravity_dem(k_n: float) -> float:
     return math.pi**2 / (2.0 * k_n)
 
 
+#: The one table of unit labels: per unit system, the label of each physical quantity. The
+#: run-file column units and the fit-table headers are built from it.
+QUANTITY_LABELS = {
+    "SI": {"length": "m", "time": "s", "mass": "kg", "velocity": "m/s",
+           "acceleration": "m/s^2", "velocity_squared": "m^2/s^2", "energy": "J",
+           "force": "N", "torque": "N m", "drag": "kg/m", "stiffness": "N/m",
+           "frequency": "Hz", "inverse_energy": "1/J", "angle": "rad", "dimensionless": "1"},
+    "DEM": {"length": "d", "time": "tau_c", "mass": "m", "velocity": "d/tau_c",
+            "acceleration": "d/tau_c^2", "velocity_squared": "d^2/tau_c^2",
+            "energy": "m d^2/tau_c^2", "force": "m d/tau_c^2", "torque": "m d^2/tau_c^2",
+            "drag": "m/d", "stiffness": "m/tau_c^2", "frequency": "1/tau_c",
+            "inverse_energy": "tau_c^2/(m d^2)", "angle": "rad", "dimensionless": "1"},
+}
+
+
+def unit_labels(system: str, quantities: dict) -> dict:
+    """``{name: label}`` for names mapped to quantities, e.g. ``{"z": "length"}`` -> ``{"z": "d"}``."""
+    table = QUANTITY_LABELS[system]
+    return {name: table[q] for name, q in quantities.items()}
+
+
 @dataclass(frozen=True)
 class UnitSystem:
     """SI scale of the DEM units.

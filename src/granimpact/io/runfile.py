@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from ..kinds import INTRUDER
+from ..units import unit_labels
 from ..errors import InputError
 from ..fileio import atomic_path
 
@@ -35,11 +36,11 @@ RUN_VERSION = 1
 
 SERIES_COLUMNS = ("t", "z", "vz", "az", "x", "y", "vx", "vy", "omega", "theta", "fx", "fy",
                   "torque", "e_kin", "e_el", "e_pot", "e_diss")
-SERIES_UNITS = {"t": "tau_c", "z": "d", "vz": "d/tau_c", "az": "d/tau_c^2", "x": "d", "y": "d",
-                "vx": "d/tau_c", "vy": "d/tau_c", "omega": "1/tau_c", "theta": "rad",
-                "fx": "m d/tau_c^2", "fy": "m d/tau_c^2", "torque": "m d^2/tau_c^2",
-                "e_kin": "m d^2/tau_c^2", "e_el": "m d^2/tau_c^2", "e_pot": "m d^2/tau_c^2",
-                "e_diss": "m d^2/tau_c^2"}
+SERIES_UNITS = unit_labels("DEM", {
+    "t": "time", "z": "length", "vz": "velocity", "az": "acceleration", "x": "length",
+    "y": "length", "vx": "velocity", "vy": "velocity", "omega": "frequency", "theta": "angle",
+    "fx": "force", "fy": "force", "torque": "torque", "e_kin": "energy", "e_el": "energy",
+    "e_pot": "energy", "e_diss": "energy"})
 CONTACT_FIELDS = ("i", "j", "fn", "ft", "nx", "ny", "cx", "cy")
 
 

@@ -10,18 +10,17 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from ...errors import InputError
+from ...units import unit_labels
 
 
 MIN_DESCENT_POINTS = 10  #: samples needed on the (trimmed) descending part of a trajectory
 
-UNIT_LABELS = {
-    "SI": dict(t="s", z="m", v="m/s", a="m/s^2", v2="m^2/s^2", K="J", f="N", h="kg/m", k="N/m",
-               m="kg", g="m/s^2", freq="Hz", bprime="1/J", S="1", Q="J"),
-    "DEM": dict(t="tau_c", z="d", v="d/tau_c", a="d/tau_c^2", v2="d^2/tau_c^2",
-                K="m d^2/tau_c^2", f="m d/tau_c^2", h="m/d", k="m/tau_c^2", m="m",
-                g="d/tau_c^2", freq="1/tau_c", bprime="tau_c^2/(m d^2)", S="1",
-                Q="m d^2/tau_c^2"),
-}
+#: symbols of the fit tables and plots -> physical quantity (labels from `granimpact.units`)
+_SYMBOLS = {"t": "time", "z": "length", "v": "velocity", "a": "acceleration",
+            "v2": "velocity_squared", "K": "energy", "f": "force", "h": "drag", "k": "stiffness",
+            "m": "mass", "g": "acceleration", "freq": "frequency", "bprime": "inverse_energy",
+            "S": "dimensionless", "Q": "energy"}
+UNIT_LABELS = {system: unit_labels(system, _SYMBOLS) for system in ("SI", "DEM")}
 
 
 class Labelled:
