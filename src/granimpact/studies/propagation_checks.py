@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import ImpactConfig, config_hash
+from .._util.fitting import power_law_fit
 from ..errors import InputError
 from .._util.plotting import new_figure, save
 from ..fileio import atomic_path, write_text_atomic
@@ -79,22 +80,6 @@ def _ok(table: pd.DataFrame, *cols) -> pd.DataFrame:
     return t
 
 
-def _loglog_fit(x, y):
-    """Least-squares ln y = a + b ln x: (b, se_b)."""
-    lx, ly = np.log(np.asarray(x, float)), np.log(np.asarray(y, float))
-    if lx.size < 2 or np.ptp(lx) == 0:
-        return math.nan, math.nan
-    A = np.column_stack([np.ones_like(lx), lx])
-    coef, *_ = np.linalg.lstsq(A, ly, rcond=None)
-    if lx.size > 2:
-        res = ly - A @ coef
-        s2 = float(res @ res) / (lx.size - 2)
-        se = math.sqrt(s2 / float(np.sum((lx - lx.mean()) ** 2)))
-    else:
-        se = math.nan
-    return float(coef[1]), se
-
-
 def check_v0_exponent(table: pd.DataFrame, alpha: float = ALPHA) -> list[Check]:
     """§3 item 17: at fixed stiffness v_f ~ v0^b with b ~= (alpha-1)/(alpha+1) (1/6).
 
@@ -112,8 +97,8 @@ def check_v0_exponent(table: pd.DataFrame, alpha: float = ALPHA) -> list[Check]:
         if use["v0"].nunique() < 2:
             parts.append(f"{mat}: fewer than two speeds")
             continue
-        b, se = _loglog_fit(use["v0"], use["v_f"])
-        b_all, _ = _loglog_fit(g["v0"], g["v_f"]) if g["v0"].nunique() >= 2 else (math.nan, 0)
+        b, se = power_law_fit(use["v0"], use["v_f"])
+        b_all, _ = power_law_fit(g["v0"], g["v_f"]) if g["v0"].nunique() >= 2 else (math.nan, 0)
         n_mat += 1
         good = bool(b > 0 and abs(b - want) < EXPONENT_TOL)
         ok_all &= good

@@ -10,7 +10,8 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from ...errors import InputError
-from ._common import _bootstrap_weights, _nanstd, _new_figure, _ols_errors, _range_mask, _wls_lines
+from ..._util.fitting import bootstrap_weights, ols_line_errors, wls_lines
+from ._common import _nanstd, _new_figure, _range_mask
 from .data import Labelled, UNIT_LABELS
 from .smoothing import Smoothing, _common_range, prepare
 
@@ -122,9 +123,9 @@ def fit_acceleration(data, *, bins: Union[int, Sequence[float]] = 12, fit_range=
             X[i, j] = np.mean(d.v[sel] ** 2)
             Y[i, j] = np.mean(d.a[sel])
             rows.append((d.label, int(j), float(np.mean(d.z[sel])), X[i, j], Y[i, j]))
-    c0, c1 = _wls_lines(X, Y, np.ones((1, T)))
+    c0, c1 = wls_lines(X, Y, np.ones((1, T)))
     c0, c1 = c0[0], c1[0]
-    se0, se1, n = _ols_errors(X, Y, c0, c1)
+    se0, se1, n = ols_line_errors(X, Y, c0, c1)
     enough = n >= min_traj
     c0[~enough] = np.nan
     c1[~enough] = np.nan
@@ -153,8 +154,8 @@ def fit_acceleration(data, *, bins: Union[int, Sequence[float]] = 12, fit_range=
         return np.array(out)
 
     f0, k, b = summary_of(f, h)[0]
-    wb = _bootstrap_weights(T, n_boot, seed)
-    bc0, bc1 = _wls_lines(X, Y, wb)
+    wb = bootstrap_weights(T, n_boot, seed)
+    bc0, bc1 = wls_lines(X, Y, wb)
     boot = summary_of(m * (g - bc0), -m * bc1)
     f0_err, k_err, b_err = _nanstd(boot, axis=0)
     import pandas as pd

@@ -10,7 +10,8 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from ...errors import InputError
-from ._common import _bootstrap_weights, _nanstd, _new_figure, _range_mask
+from ..._util.fitting import bootstrap_weights
+from ._common import _nanstd, _new_figure, _range_mask
 from .acceleration import _plot_fh
 from .data import Labelled, UNIT_LABELS
 from .smoothing import Smoothing, _common_range, prepare
@@ -146,7 +147,7 @@ def fit_energy(data, *, n_depths: int = 120, deriv_window: Optional[float] = Non
     hw = max(int(round(0.5 * win / dz)), 2)
     if 2 * hw + 1 > G:
         raise InputError(f"deriv_window: {win:g} is longer than the depth range {z_hi - z_lo:.4g}")
-    wb = np.vstack([np.ones((1, T)), _bootstrap_weights(T, n_boot, seed)])  # row 0: the data
+    wb = np.vstack([np.ones((1, T)), bootstrap_weights(T, n_boot, seed)])  # row 0: the data
     B = wb.shape[0]
     S0 = np.full((B, G), np.nan)
     S1 = np.full((B, G), np.nan)
