@@ -46,8 +46,7 @@ class AccelerationFit(Labelled):
 
     @property
     def summary(self) -> dict:
-        return {"f0": self.f0, "f0_err": self.f0_err, "k": self.k, "k_err": self.k_err,
-                "b": self.b, "b_err": self.b_err, "n_bins": int(np.sum(np.isfinite(self.f))),
+        return {**self.law_params, "n_bins": int(np.sum(np.isfinite(self.f))),
                 "fit_range": list(self.fit_range), "units": self.units}
 
     def to_frame(self):

@@ -30,6 +30,12 @@ class Labelled:
     def labels(self) -> dict:
         return UNIT_LABELS[self.units]
 
+    @property
+    def law_params(self) -> dict:
+        """f0, k, b of the fitted law f = f0 + k z, h = b, with their standard errors."""
+        return {"f0": self.f0, "f0_err": self.f0_err, "k": self.k, "k_err": self.k_err,
+                "b": self.b, "b_err": self.b_err}
+
 
 def _units(units: str) -> str:
     u = str(units).upper()

@@ -51,8 +51,7 @@ class EnergyFit(Labelled):
 
     @property
     def summary(self) -> dict:
-        return {"f0": self.f0, "f0_err": self.f0_err, "k": self.k, "k_err": self.k_err,
-                "b": self.b, "b_err": self.b_err, "reference": self.reference,
+        return {**self.law_params, "reference": self.reference,
                 "deriv_window": self.deriv_window, "fit_range": list(self.fit_range),
                 "units": self.units}
 

@@ -47,8 +47,7 @@ class GlobalFit(Labelled):
 
     @property
     def summary(self) -> dict:
-        return {"f0": self.f0, "f0_err": self.f0_err, "k": self.k, "k_err": self.k_err,
-                "b": self.b, "b_err": self.b_err, "z_ref": self.z_ref, "rms_v": self.rms,
+        return {**self.law_params, "z_ref": self.z_ref, "rms_v": self.rms,
                 "n_points": self.n_points, "tau_int_samples": self.tau_int,
                 "v_ref": self.v_ref_mode, "at_bound": list(self.at_bound), "units": self.units}
 
