@@ -9,12 +9,18 @@ from ..kinds import GRAIN, INTRUDER, WALL
 import numpy as np
 
 
-def new_figure(figsize=(6.0, 4.5)):
-    """A matplotlib Figure with constrained layout, not registered with pyplot (so library code
-    never picks a backend or leaks open figures)."""
+def new_figure(figsize=(6.0, 4.5), layout: str | None = "constrained"):
+    """A matplotlib Figure (constrained layout unless ``layout`` says otherwise), not registered
+    with pyplot, so library code never picks a backend or leaks open figures. The one figure
+    factory of the package."""
     from matplotlib.figure import Figure
 
-    return Figure(figsize=figsize, layout="constrained")
+    return Figure(figsize=figsize, layout=layout)
+
+
+def new_axes(figsize=(6.4, 4.8)):
+    """One Axes on a `new_figure` without a layout engine (matplotlib's default size)."""
+    return new_figure(figsize, layout=None).add_subplot()
 
 
 def plot_depth(results, ax=None, labels=None):

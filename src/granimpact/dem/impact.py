@@ -37,9 +37,9 @@ class ImpactResult:
 
     def plot(self, ax=None):
         """z(t): depth of the intruder's lowest point below the surface against time."""
-        import matplotlib.pyplot as plt
+        from .._util.plotting import new_figure
 
-        fig = ax.figure if ax is not None else plt.figure(figsize=(5, 3.5))
+        fig = ax.figure if ax is not None else new_figure((5, 3.5), layout=None)
         ax = ax or fig.add_subplot()
         s = self.series
         ax.plot(s["t"], s["z"], lw=1.2, label=f"v0 = {self.summary['v0']:g} d/tau_c")

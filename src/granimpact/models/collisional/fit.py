@@ -32,10 +32,10 @@ class B0Fit:
         return self.h0 - self.B0 * self.I
 
     def plot(self, ax=None):
-        import matplotlib.pyplot as plt
+        from ..._util.plotting import new_axes
 
         if ax is None:
-            _, ax = plt.subplots()
+            ax = new_axes()
         ax.plot(self.I, self.h0, "o")
         x = np.linspace(0.0, 1.05 * self.I.max(), 2)
         ax.plot(x, self.B0 * x, "-", label=f"B0 = {self.B0:.3g} ± {self.stderr:.2g} kg/m²")

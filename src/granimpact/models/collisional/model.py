@@ -201,10 +201,10 @@ class CriticalSlope:
     model: CollisionalModel
 
     def plot(self, ax=None):
-        import matplotlib.pyplot as plt
+        from ..._util.plotting import new_axes
 
         if ax is None:
-            _, ax = plt.subplots()
+            ax = new_axes()
         ax.plot(self.slopes, self.gamma2, "-")
         ax.axhline(0.0, color="k", lw=0.5)
         if math.isfinite(self.s_c):

@@ -79,10 +79,10 @@ class SeriesResult:
 
     # -- plots ---------------------------------------------------------------------------
     def plot_h0_vs_I(self, ax=None):
-        import matplotlib.pyplot as plt
+        from ..._util.plotting import new_axes
 
         if ax is None:
-            _, ax = plt.subplots()
+            ax = new_axes()
         for fam, mk in (("circle", "o"), ("ogive", "s"), ("triangle", "^")):
             r = [x for x in self.rows if x["family"] == fam]
             ax.plot([x["I"] for x in r], [x["h0_sides"] for x in r], mk, label=fam)
@@ -99,10 +99,10 @@ class SeriesResult:
         return s, fam
 
     def plot_h0_vs_s(self, ax=None):
-        import matplotlib.pyplot as plt
+        from ..._util.plotting import new_axes
 
         if ax is None:
-            _, ax = plt.subplots()
+            ax = new_axes()
         s, fam = self._family()
         d = [self.model.drag(t) for t in fam]
         ax.plot(s, [x.h0_sides for x in d], "k-", label="sides B0 W/(1+s²)")
@@ -118,10 +118,10 @@ class SeriesResult:
         return ax.figure
 
     def plot_lambda_vs_s(self, ax=None):
-        import matplotlib.pyplot as plt
+        from ..._util.plotting import new_axes
 
         if ax is None:
-            _, ax = plt.subplots()
+            ax = new_axes()
         s, fam = self._family()
         no_tip = self.model.without_tip()
         ax.plot(s, [self.model.stability(t).lambda_plus for t in fam], "r-", label="with tip")
@@ -136,10 +136,10 @@ class SeriesResult:
         return ax.figure
 
     def plot_shapes(self, ax=None):
-        import matplotlib.pyplot as plt
+        from ..._util.plotting import new_axes
 
         if ax is None:
-            _, ax = plt.subplots(figsize=(12, 3))
+            ax = new_axes((12, 3))
         x0 = 0.0
         for _, _, _, sh in self.shapes:
             lo, hi = sh.lower_extent(0.0)
@@ -150,9 +150,9 @@ class SeriesResult:
 
     def plot(self, ax=None):
         """All four panels in one Figure (``ax`` ignored: the figure has its own layout)."""
-        import matplotlib.pyplot as plt
+        from ..._util.plotting import new_figure
 
-        fig = plt.figure(figsize=(12, 8))
+        fig = new_figure((12, 8), layout=None)
         gs = fig.add_gridspec(2, 3)
         self.plot_h0_vs_I(fig.add_subplot(gs[0, 0]))
         self.plot_h0_vs_s(fig.add_subplot(gs[0, 1]))

@@ -124,10 +124,10 @@ class Shape:
 
     def plot(self, ax=None, theta: float = 0.0, offset=(0.0, 0.0), **style):
         """Draw the plate (z down) with its COM; returns the Figure."""
-        import matplotlib.pyplot as plt
+        from ..._util.plotting import new_axes
 
         if ax is None:
-            _, ax = plt.subplots(figsize=(3, 4))
+            ax = new_axes((3, 4))
         x, z = self.outline(theta)
         kw = dict(alpha=0.5, edgecolor="k")
         kw.update(style)
