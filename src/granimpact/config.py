@@ -53,11 +53,35 @@ class ContactConfig(_Strict):
         description="normal stiffness k in m d^(1-alpha) / tau_c^2; pi^2/2 makes the linear "
         "contact of two mean grains last exactly tau_c",
     )
-    damping: Literal["paper", "exact"] = Field(
+    damping: Literal["paper", "exact", "exact_pair"] = Field(
         "paper",
-        description="normal damping from e: 'paper' gamma_n = -2 ln(e)/tau_c, 'exact' the value "
-        "that gives e exactly for two mean grains (alpha = 1); alpha != 1 always uses the "
-        "scale-free calibrated damping (see docs/physics-model.md)",
+        description="normal damping from e (alpha = 1): 'paper' eta = gamma_n m_eff with gamma_n = "
+        "-2 ln(e)/tau_c (e = 0.491 for two mean grains at e = 0.5, 0.36 grain-intruder, no bounce "
+        "grain-wall at e = 0.1); 'exact' the gamma_n that gives e exactly for two mean grains, "
+        "times m_eff; 'exact_pair' eta = c(e, alpha) sqrt(m_eff k) x^((alpha-1)/2), which gives e "
+        "for every pair kind and size. alpha != 1 always uses the 'exact_pair' form",
+    )
+    lever_arm: Literal["contact_point", "radius"] = Field(
+        "contact_point",
+        description="torque lever arm of body i: 'contact_point' r_i - x/2 (the contact point "
+        "midway in the overlap x; conserves angular momentum, LAMMPS and MercuryDPM) or 'radius' r_i",
+    )
+    spring: Literal["rotate", "project"] = Field(
+        "rotate",
+        description="carrying the tangential spring onto the new tangent plane each step: "
+        "'rotate' keeps its length (LAMMPS, MercuryDPM), 'project' drops the normal component",
+    )
+    slide_reset: Literal["with_damping", "elastic"] = Field(
+        "with_damping",
+        description="spring length when the Coulomb cap is hit: 'with_damping' xi = -(F_c t + "
+        "eta_t v_t)/k_t (the trial force with the spring would equal the capped force, LAMMPS), "
+        "'elastic' xi = -F_c t / k_t",
+    )
+    clamp_damping: bool = Field(
+        False,
+        description="clamp the normal force at 0 (no attractive dashpot near separation) in the "
+        "force and in the Coulomb cap mu max(F_n, 0); false = mu |F_n| with the attractive tail "
+        "(the paper's law), like LAMMPS without limit_damping",
     )
     grain: PairParams = Field(default_factory=lambda: PairParams(e=0.5, mu=0.5, kt_ratio=0.0))
     wall: PairParams = Field(default_factory=lambda: PairParams(e=0.1, mu=0.9, kt_ratio=0.0))

@@ -2,7 +2,8 @@
 
 One time step of velocity Verlet is three passes:
 1. `kick_drift`: v += a dt/2, x += v dt (and the rebuild test);
-2. `pair_forces`: the force of every pair slot into `fpair`, springs updated in place;
+2. `pair_forces`: the force of every pair slot into `fpair` (fx, fy on i, fn, ft, and the
+   lever-arm torque shift), springs updated in place;
 3. `sum_kick`: each body sums its own slots and its reverse slots in a fixed order, then
    v += a dt/2. No atomics, so results do not depend on thread scheduling.
 """
@@ -34,13 +35,14 @@ def pair_forces(pos, vel, omega, radius, inv_mass, kind, start, pj, spring, fpai
             dx = min_image(xi - pos[j, 0], width)
             dy = yi - pos[j, 1]
             m_eff = 1.0 / (imi + inv_mass[j])
-            hit, fx, fy, fn, ft, sx, sy, en = contact_force(
+            hit, fx, fy, fn, ft, sx, sy, en, shift = contact_force(
                 dx, dy, ri, radius[j], vxi - vel[j, 0], vyi - vel[j, 1],
                 wi, omega[j], m_eff, spring[p, 0], spring[p, 1], dt, params[ki, kind[j]])
             fpair[p, 0] = fx
             fpair[p, 1] = fy
             fpair[p, 2] = fn
             fpair[p, 3] = ft
+            fpair[p, 4] = shift
             spring[p, 0] = sx
             spring[p, 1] = sy
             if want_energy:
@@ -55,16 +57,21 @@ def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev
         fx = 0.0
         fy = 0.0
         tq = 0.0
+        shift = 0.0
         for p in range(start[i], start[i + 1]):
             fx += fpair[p, 0]
             fy += fpair[p, 1]
             tq += fpair[p, 3]
+            shift += fpair[p, 4]
         for q in range(rstart[i], rstart[i + 1]):
             p = rev[q]
             fx -= fpair[p, 0]
             fy -= fpair[p, 1]
             tq += fpair[p, 3]
-        tq *= -radius[i]
+            shift += fpair[p, 4]
+        # torque -(r_i - x/2) ft summed as -r_i sum(ft) + sum(x ft / 2); the shift is 0 with
+        # the radius lever arm
+        tq = tq * -radius[i] + shift
         force[i, 0] = fx
         force[i, 1] = fy
         torque[i] = tq

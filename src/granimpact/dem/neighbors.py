@@ -210,6 +210,6 @@ class NeighborSearch:
         else:
             spring = np.zeros((len(pj), 2))
             builds = 1
-        fpair = np.zeros((len(pj), 4))  # recomputed by the force pass before any use
+        fpair = np.zeros((len(pj), 5))  # recomputed by the force pass before any use
         rstart, rev = _reverse(start, pj, n)
         return ContactList(start, pj, spring, fpair, rstart, rev, pos.copy(), builds)

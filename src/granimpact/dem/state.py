@@ -94,7 +94,7 @@ class ContactList:
     start: np.ndarray     # (N+1,) int64
     j: np.ndarray         # (P,) int32
     spring: np.ndarray    # (P, 2) tangential spring xi
-    fpair: np.ndarray     # (P, 4): fx, fy (on i), fn, ft
+    fpair: np.ndarray     # (P, 5): fx, fy (on i), fn, ft, torque shift (contact.law)
     rstart: np.ndarray    # (N+1,) int64
     rev: np.ndarray       # (P,) int64 slot indices
     pos_at_build: np.ndarray  # (N, 2)
