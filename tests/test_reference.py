@@ -39,8 +39,10 @@ def max_overlap(system):
 
 
 def contact(kt, damping="paper"):
+    # the numpy reference implements the former conventions
     return ContactConfig(damping=damping, grain=dict(e=0.5, mu=0.5, kt_ratio=kt),
-                         wall=dict(e=0.1, mu=0.9, kt_ratio=kt))
+                         wall=dict(e=0.1, mu=0.9, kt_ratio=kt), lever_arm="radius",
+                         spring="project", slide_reset="elastic")
 
 
 def deviations(sim, ref):
