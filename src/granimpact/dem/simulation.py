@@ -13,10 +13,9 @@ from ..config import ContactConfig
 from ..errors import InputError, SimulationBlowup
 from . import kernels
 from .contact import GRAIN, ContactTable
+from .contact.timestep import check_timestep
 from .neighbors import NeighborSearch
 from .state import State
-
-MAX_DT = 0.1  # tau_c/10: above this the linear contact is badly resolved
 
 
 def set_threads(threads: int | None) -> int:
@@ -31,8 +30,9 @@ def set_threads(threads: int | None) -> int:
 class Simulation:
     """Velocity-Verlet integration of frictional disks in a box periodic in x.
 
-    Parameters (DEM units): ``dt`` in tau_c (at most 0.1), ``gravity`` in d/tau_c^2 (default
-    from ``contact.k_n``), ``skin`` and ``skin_big`` (pairs with a large body) in d, ``drag`` a
+    Parameters (DEM units): ``dt`` in tau_c (below the stability bound of the state's pairs,
+    a RuntimeWarning above their accuracy bound: `contact.timestep`), ``gravity`` in
+    d/tau_c^2 (default from ``contact.k_n``), ``skin`` and ``skin_big`` (pairs with a large body) in d, ``drag`` a
     global velocity damping rate in 1/tau_c (bed settling only), ``rebuild_every`` 0 for
     rebuilds on displacement or a fixed period in steps.
     """
@@ -41,8 +41,9 @@ class Simulation:
                  gravity: float | None = None, skin: float = 0.3, skin_big: float = 1.0,
                  rebuild_every: int = 0, threads: int | None = 0, drag: float = 0.0,
                  check_every: int = 100):
-        if not 0 < dt <= MAX_DT:
-            raise InputError(f"run.dt = {dt} tau_c is outside (0, {MAX_DT}] (tau_c/10 at most)")
+        if not dt > 0:
+            raise InputError(f"run.dt = {dt} tau_c must be > 0")
+        check_timestep(float(dt), state, contact)
         self.state = state
         self.contact = contact
         self.table = ContactTable(contact)
