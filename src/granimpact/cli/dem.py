@@ -147,28 +147,51 @@ def register(app: typer.Typer) -> None:
 
     @app.command("contact-check")
     def contact_check(
-        pair: str = Opt("grain", help="the second body: grain, wall (fixed particle) or intruder"),
+        pair: str = Opt("grain", help="the second body: grain, wall (fixed particle), intruder, or "
+                        "all (grain-grain for the smallest, mean and largest grains, grain-wall, "
+                        "grain-intruder, head-on)"),
         v: float = Opt(0.1, "--v", help="impact speed [d/tau_c], > 0"),
         angle: float = Opt(0.0, help="angle between the velocity and the line of centres [rad], in (-pi/2, pi/2)"),
         e: Optional[float] = Opt(None, help="restitution of that pair, in (0, 1] (default: the config's)"),
         mu: Optional[float] = Opt(None, help="friction of that pair, >= 0"),
         model: Optional[int] = Opt(None, help="friction model 1 (k_t = 0.8 k_n) or 2 (k_t = 0)"),
         alpha: Optional[float] = Opt(None, help="normal force exponent, in [1, 3]"),
-        damping: Optional[str] = Opt(None, help="'paper' (-2 ln e / tau_c) or 'exact'"),
-        diameter: float = Opt(1.0, help="diameter of the second body [d] (the first is a mean grain)"),
+        damping: Optional[str] = Opt(None, help="'paper' (gamma_n = -2 ln e / tau_c times m_eff; "
+                                     "requested e = 0.5 really gives 0.49 for two mean grains, "
+                                     "0.57 for the smallest, 0.42 for the largest, 0.36 "
+                                     "grain-intruder, and the walls' e = 0.1 gives no rebound), "
+                                     "'exact' (exact for two mean grains only) or 'exact_pair' "
+                                     "(exact for every pair kind and size)"),
+        diameter: float = Opt(1.0, help="diameter of the second body [d] (the first is a mean grain); ignored with --pair all"),
         dt: float = Opt(0.002, help="time step [tau_c] (small: this measures the law, not the integrator)"),
         config: Optional[Path] = Opt(None, "--config", help=CONFIG_HELP),
         as_json: bool = Opt(False, "--json", help=JSON_HELP),
     ):
-        """Simulate one two-body collision and print the measured restitution and contact
-        duration [tau_c] next to the requested e (the paper's damping formula misses it)."""
+        """Simulate two-body collisions and print the measured restitution and contact
+        duration [tau_c] next to the requested e (the paper's damping misses it, by an amount
+        that depends on the pair's reduced mass)."""
         from ..config import set_path
-        from ..dem.collision import binary_collision
+        from ..dem.collision import binary_collision, pair_survey
         from ..errors import InputError
 
-        if pair not in ("grain", "wall", "intruder"):
-            raise InputError(f"--pair must be grain, wall or intruder, got {pair!r}")
+        if pair not in ("grain", "wall", "intruder", "all"):
+            raise InputError(f"--pair must be grain, wall, intruder or all, got {pair!r}")
         cfg = build_config(config, model=model, alpha=alpha, damping=damping)
+        if pair == "all":
+            if e is not None or mu is not None:
+                raise InputError("--e and --mu set one pair: use them without --pair all")
+            rows = pair_survey(cfg.contact, cfg.bed.polydispersity, cfg.intruder.diameter, speed=v, dt=dt)
+            keep = ("case", "requested_e", "restitution", "duration", "separated", "diameters")
+            summary = {"damping": cfg.contact.damping, "alpha": cfg.contact.alpha, "speed": v,
+                       "dt": dt, "units": "duration tau_c, diameters d",
+                       "pairs": [{k: r[k] for k in keep} for r in rows]}
+            if as_json:
+                emit(summary, True)
+            else:
+                for r in summary["pairs"]:
+                    console.print(f"{r['case']:22s} requested e {r['requested_e']:.3f}  measured "
+                                  f"{r['restitution']:.4f}  duration {r['duration']:.4f} tau_c")
+            return
         target = pair if pair != "intruder" else "intruder"
         if e is not None:
             cfg = set_path(cfg, f"contact.{target}.e", e)

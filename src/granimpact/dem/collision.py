@@ -106,3 +106,23 @@ def _kinetic(s, sim) -> float:
     ek = 0.5 * np.sum(s.mass[mob] * np.sum(s.vel[mob] ** 2, axis=1))
     ek += 0.5 * np.sum((s.omega**2)[mob] / sim.inv_inertia[mob])
     return float(ek)
+
+
+def pair_survey(contact: ContactConfig, polydispersity: float = 0.2,
+                intruder_diameter: float = 10.0, speed: float = 0.1, dt: float = 0.002) -> list[dict]:
+    """Head-on collisions of every pair kind: grain-grain for the smallest, mean and largest
+    grains (diameters 1 -+ ``polydispersity``, in d), a mean grain against a wall particle and
+    against an intruder of ``intruder_diameter`` d (mass = diameter^2, in m). Each result of
+    `binary_collision` gets a ``case`` name and the requested e of its pair."""
+    r = float(polydispersity)
+    cases = [("grain-grain smallest", "grain", (1 - r, 1 - r)),
+             ("grain-grain mean", "grain", (1.0, 1.0)),
+             ("grain-grain largest", "grain", (1 + r, 1 + r)),
+             ("grain-wall", "wall", (1.0, 1.0)),
+             ("grain-intruder", "intruder", (1.0, float(intruder_diameter)))]
+    out = []
+    for name, pair, diam in cases:
+        res = binary_collision(contact, pair, speed=speed, diameters=diam, dt=dt)
+        res.update(case=name, diameters=list(diam), requested_e=contact.pair(pair).e)
+        out.append(res)
+    return out
