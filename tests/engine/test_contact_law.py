@@ -60,3 +60,28 @@ def test_tangential_rotational_mode_sets_the_bound_of_model_1():
     assert b.stability_mode == "grain-grain tangential-rotational"
     assert b.stability == pytest.approx(2.0 / math.sqrt(3 * 0.8 * cfg.stiffness / m_eff), rel=1e-5)
     assert b.stability < 2.0 / math.sqrt(cfg.stiffness / m_eff)  # the normal mode's bound
+
+
+def _two_grains():
+    from granimpact.dem.state import State
+
+    return State(pos=[[1.0, 1.0], [2.5, 1.0]], vel=[[0.0, 0.0], [0.0, 0.0]], omega=[0.0, 0.0],
+                 radius=[0.4, 0.4], mass=[0.64, 0.64], kind=[GRAIN, GRAIN], width=10.0)
+
+
+def test_simulation_refuses_an_unstable_dt_and_warns_about_an_inaccurate_one():
+    import warnings
+
+    from granimpact.dem.simulation import Simulation
+    from granimpact.errors import InputError
+
+    c = ContactConfig(damping="exact_pair").with_model(1)
+    b = timestep_bounds(c, {"grain-grain": (GRAIN, GRAIN, 0.32)})
+    with pytest.raises(InputError, match=r"run\.dt = .* stability bound .*tangential"):
+        Simulation(_two_grains(), c, dt=1.05 * b.stability, gravity=0.0, threads=1)
+    with pytest.warns(RuntimeWarning, match=r"run\.dt = .* accuracy bound"):
+        Simulation(_two_grains(), c, dt=min(0.95 * b.stability, 3 * b.accuracy), gravity=0.0,
+                   threads=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Simulation(_two_grains(), c, dt=0.9 * b.accuracy, gravity=0.0, threads=1)
