@@ -55,6 +55,8 @@ from pathlib import Path
 
 import numpy as np
 
+from granimpact.io.lammps import pair_coeff, write_data_arrays
+
 K_N = math.pi**2 / 2.0  # k in DEM units (two mean grains collide for tau_c = 1)
 G_DEFAULT = math.pi**2 / (2.0 * 4000.0)  # gravity for k_n = 4000
 DT_DEFAULT = 0.02
@@ -190,12 +192,7 @@ def _pair_lines(contact: dict, pair_style: str) -> tuple[list[str], str]:
             if p["gamma_n"] == 0 and p["gamma_t"] > 0:
                 raise ValueError("pair_style granular scales tangential damping by gamma_n: "
                                  "gamma_t > 0 with gamma_n = 0 cannot be expressed")
-            normal = f"hooke {p['k_n']:.17g} {p['gamma_n']:.17g} damping mass_velocity"
-            if p["k_t"] > 0:
-                tang = f"tangential linear_history {p['k_t']:.17g} {xt:.17g} {p['mu']:.17g}"
-            else:
-                tang = f"tangential linear_nohistory {xt:.17g} {p['mu']:.17g}"
-            lines.append(f"pair_coeff {i} {j} {normal} {tang}")
+            lines.append(pair_coeff(i, j, p["k_n"], p["gamma_n"], p["k_t"], p["mu"], x_t=xt))
         return lines, "granular"
     if pair_style in ("gran/hooke/history", "gran/hooke"):
         p = prm("grain")
@@ -210,19 +207,8 @@ def _pair_lines(contact: dict, pair_style: str) -> tuple[list[str], str]:
 
 
 def _write_data(path: Path, pos, radius, mass, types, xlo, xhi, ylo, yhi) -> None:
-    n = len(radius)
-    # read_data turns the density column into a mass with the sphere volume 4/3 pi r^3, also
-    # in 2d (only `set density/disc` uses the disc area), so invert that
-    rho = mass / (4.0 / 3.0 * math.pi * radius**3)
-    ids = np.arange(1, n + 1)
-    with open(path, "w") as f:
-        f.write("granimpact bed for the LAMMPS peer (DEM units)\n\n")
-        f.write(f"{n} atoms\n3 atom types\n\n")
-        f.write(f"{xlo:.17g} {xhi:.17g} xlo xhi\n{ylo:.17g} {yhi:.17g} ylo yhi\n"
-                "-0.5 0.5 zlo zhi\n\nAtoms # sphere\n\n")
-        block = np.column_stack([ids, types, 2.0 * radius, rho, pos[:, 0], pos[:, 1],
-                                 np.zeros(n)])
-        np.savetxt(f, block, fmt=["%d", "%d", "%.17g", "%.17g", "%.17g", "%.17g", "%.1f"])
+    write_data_arrays(path, pos, None, None, radius, mass, types, (xlo, xhi, ylo, yhi),
+                      title="granimpact bed for the LAMMPS peer")
 
 
 def run_lammps_impact(pos, radius, mass, kind, width, y_top, intruder, contact, dt, steps,
