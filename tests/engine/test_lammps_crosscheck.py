@@ -87,3 +87,16 @@ def test_a_changed_convention_is_caught(case, fault):
     s = _run_faulty(s0, contact, fault)
     diff, _ = lc.max_position_difference(s, frames[STEPS])
     assert diff > 1e3 * TOL
+
+
+@pytest.mark.parametrize("model", [1, 2])
+def test_exact_pair_damping_and_clamp_agree(model, tmp_path):
+    # 'exact_pair' is LAMMPS's coeff_restitution damping for hooke and the clamp its
+    # limit_damping; measured differences 1.8e-10 d (model 1) and 1e-11 d (model 2): the
+    # clamp makes contacts switch on and off, which amplifies round-off more
+    contact = ContactConfig(damping="exact_pair", clamp_damping=True).with_model(model)
+    s0 = lc.settled_bed(contact)
+    frames = lc.run_lammps(s0, contact, STEPS, tmp_path)
+    s = lc.run_granimpact(s0, contact, STEPS)
+    diff, body = lc.max_position_difference(s, frames[STEPS])
+    assert diff < TOL, f"model {model}: body {body} differs by {diff:.3g} d"
