@@ -85,3 +85,16 @@ def test_simulation_refuses_an_unstable_dt_and_warns_about_an_inaccurate_one():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         Simulation(_two_grains(), c, dt=0.9 * b.accuracy, gravity=0.0, threads=1)
+
+
+def test_lammps_writer_refuses_conventions_lammps_does_not_have():
+    from granimpact.errors import InputError
+    from granimpact.io.lammps import pair_lines
+
+    lines = pair_lines(ContactConfig().with_model(1))
+    assert lines[0] == "pair_style granular" and len(lines) == 7  # 6 type pairs
+    assert all("linear_history" in ln and "mass_velocity" in ln for ln in lines[1:])
+    for field, value in [("lever_arm", "radius"), ("spring", "project"),
+                         ("slide_reset", "elastic"), ("alpha", 1.5)]:
+        with pytest.raises(InputError, match=field):
+            pair_lines(ContactConfig(**{field: value}))
