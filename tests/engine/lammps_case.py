@@ -40,8 +40,13 @@ def settled_bed(contact: ContactConfig, n: int = 300, seed: int = 3) -> State:
     kind = np.concatenate([np.full(nw, WALL), np.full(n, GRAIN)])
     s = State(pos=pos, vel=np.zeros_like(pos), omega=np.zeros(len(diam)), radius=diam / 2,
               mass=diam**2, kind=kind, width=WIDTH)
-    sim = Simulation(s, contact, dt=DT, skin=0.3, skin_big=1.0, threads=1, drag=0.05)
-    sim.run(15000)
+    s.vel[s.kind == GRAIN, 1] = -0.1  # gravity (1.2e-3 d/tau_c^2) alone is slow to pack
+    sim = Simulation(s, contact, dt=DT, skin=0.3, skin_big=1.0, threads=1)
+    sim.run(5000)  # 100 tau_c of falling and packing
+    sim.drag = 0.05
+    sim.run(10000)
+    sim.drag = 1.0
+    sim.run(5000)  # quench: kinetic energy per grain then 3e-10 (model 1), 5e-9 m d^2/tau_c^2
     s.vel[:] = 0.0
     s.omega[:] = 0.0
     top = float(np.max(s.pos[s.kind == GRAIN, 1] + s.radius[s.kind == GRAIN]))

@@ -2,19 +2,19 @@
 
 A small settled bed (300 grains on a row of fixed wall particles, periodic in x) with an
 intruder striking it is written to a LAMMPS data file; both codes run 2000 steps of dt = 0.02
-tau_c (40 tau_c, the intruder penetrates about 5 d) with the default conventions, and every
+tau_c (40 tau_c, the intruder penetrates about 2 d) with the default conventions, and every
 body's position is compared. LAMMPS is an independent implementation of the law, so this
 catches mistakes that the engine and a reference written from the same notes would share.
 
 Tolerance 1e-9 d. The two codes round differently (operation order, the density-to-mass
 conversion, where x is wrapped), so they differ by round-off from the first step, and the
 packing is mildly chaotic: moving one grain by 1e-12 d in granimpact alone changes positions
-after these 2000 steps by up to 1e-10 d (model 1) and 2e-11 d (model 2), a growth of at most
-about 100x. The observed code-to-code difference is 2e-11 d (model 1) and 2e-12 d (model 2).
-1e-9 d leaves a factor ~50 over that, while any change of the law (tangential damping, k_t,
-the spring carry, the sliding reset, the disk inertia, the lever arm) moves bodies by 0.05 to
-1.4 d, which `test_a_changed_convention_is_caught` checks for the faults that can be injected
-without editing the engine.
+after these 2000 steps by up to 1.4e-10 d (model 1) and 1.4e-11 d (model 2), a growth of 15
+to 140x. The observed code-to-code difference is 4e-11 d (model 1) and 3e-12 d (model 2).
+1e-9 d leaves a factor 25 over that, while any change of the law (tangential damping, k_t,
+the spring carry, the sliding reset, the disk inertia, the lever arm) moves bodies by 1e-3
+d or more, which `test_a_changed_convention_is_caught` checks for the faults that can be
+injected without editing the engine.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def test_trajectories_agree(case):
     s = lc.run_granimpact(s0, contact, STEPS)
     diff, body = lc.max_position_difference(s, frames[STEPS])
     # the intruder really went into the bed and the grains moved (not a trivial agreement)
-    assert s0.pos[-1, 1] - s.pos[-1, 1] > 4.0
+    assert s0.pos[-1, 1] - s.pos[-1, 1] > 1.5
     assert diff < TOL, f"model {model}: body {body} differs by {diff:.3g} d"
 
 
@@ -92,7 +92,7 @@ def test_a_changed_convention_is_caught(case, fault):
 @pytest.mark.parametrize("model", [1, 2])
 def test_exact_pair_damping_and_clamp_agree(model, tmp_path):
     # 'exact_pair' is LAMMPS's coeff_restitution damping for hooke and the clamp its
-    # limit_damping; measured differences 1.8e-10 d (model 1) and 1e-11 d (model 2): the
+    # limit_damping; measured differences 1.8e-10 d (model 1) and 1.1e-10 d (model 2): the
     # clamp makes contacts switch on and off, which amplifies round-off more
     contact = ContactConfig(damping="exact_pair", clamp_damping=True).with_model(model)
     s0 = lc.settled_bed(contact)
