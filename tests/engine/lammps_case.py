@@ -3,7 +3,6 @@ cross-code test)."""
 
 from __future__ import annotations
 
-import math
 import os
 import subprocess
 import sys
