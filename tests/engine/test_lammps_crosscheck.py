@@ -38,12 +38,22 @@ STEPS = 2000
 TOL = 1e-9  # d, see the module docstring
 
 
-@pytest.fixture(scope="module", params=[1, 2], ids=["model1", "model2"])
+_CASES: dict = {}
+
+
+def _case(model, tmp_path_factory):
+    """The bed, its contact law and the LAMMPS frames of friction model 1 or 2 (computed once)."""
+    if model not in _CASES:
+        contact = ContactConfig().with_model(model)
+        s0 = lc.settled_bed(contact)
+        frames = lc.run_lammps(s0, contact, STEPS, tmp_path_factory.mktemp(f"lmp{model}"))
+        _CASES[model] = (model, contact, s0, frames)
+    return _CASES[model]
+
+
+@pytest.fixture(params=[1, 2], ids=["model1", "model2"])
 def case(request, tmp_path_factory):
-    contact = ContactConfig().with_model(request.param)
-    s0 = lc.settled_bed(contact)
-    frames = lc.run_lammps(s0, contact, STEPS, tmp_path_factory.mktemp(f"lmp{request.param}"))
-    return request.param, contact, s0, frames
+    return _case(request.param, tmp_path_factory)
 
 
 def test_lammps_reads_the_same_bodies(case):
@@ -79,11 +89,14 @@ def _run_faulty(s0, contact, fault):
     return s
 
 
-@pytest.mark.parametrize("fault", ["spring", "lever_arm", "slide_reset", "k_t", "sphere_inertia"])
-def test_a_changed_convention_is_caught(case, fault):
-    model, contact, s0, frames = case
-    if model == 2 and fault in ("spring", "slide_reset", "k_t"):
-        pytest.skip("model 2 has no tangential spring")
+# model 2 has no tangential spring: the spring carry, the reset and k_t cannot change it
+FAULTS = [(1, f) for f in ("spring", "lever_arm", "slide_reset", "k_t", "sphere_inertia")] + [
+    (2, "lever_arm"), (2, "sphere_inertia")]
+
+
+@pytest.mark.parametrize("model,fault", FAULTS)
+def test_a_changed_convention_is_caught(model, fault, tmp_path_factory):
+    _, contact, s0, frames = _case(model, tmp_path_factory)
     s = _run_faulty(s0, contact, fault)
     diff, _ = lc.max_position_difference(s, frames[STEPS])
     assert diff > 1e3 * TOL
