@@ -19,8 +19,8 @@ LAYERS = [
     {"config"},
     {"io"},
     {"models", "dem"},
-    {"analysis"},
-    {"sweep"},
+    {"analysis", "interop"},
+    {"sweep", "photoelastic"},
     {"studies"},
     {"__init__"},   # the public API: lazy re-exports of everything below
     {"cli"},

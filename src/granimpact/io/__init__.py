@@ -1,1 +1,2 @@
-"""Files: run files, bed files and checkpoints (HDF5 through h5py; nothing here loads numba)."""
+"""Files: run files, bed files, checkpoints, exports and other codes' formats (h5py and text;
+nothing here loads numba)."""
