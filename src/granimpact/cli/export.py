@@ -1,0 +1,42 @@
+"""``granimpact export``: a run file's snapshots in formats that OVITO, ParaView, HOOMD and ASE
+read (docs/exports.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .common import JSON_HELP, console, emit
+
+FRAMES_HELP = ("snapshots to export: all, one index, a comma list such as 0,2,-1, or a slice "
+               "start:stop:step such as 0:10:2 (indices from 0, negative from the end)")
+
+
+def register(app: typer.Typer) -> None:
+    from ..io.exports import FORMATS
+
+    format_help = "output format: " + "; ".join(f"{k} = {v.description}"
+                                                for k, v in FORMATS.items())
+
+    @app.command("export")
+    def export_cmd(
+        run: Path = typer.Argument(..., help="run file (.h5) written by granimpact impact"),
+        format: str = typer.Option(..., "--format", help=format_help),
+        frames: str = typer.Option("all", "--frames", help=FRAMES_HELP),
+        out: Optional[Path] = typer.Option(
+            None, "--out", help="output file (default: the run file's name with the format's "
+            "suffix; xdmf also writes OUT.h5 beside it)"),
+        as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
+    ):
+        """Export snapshots of a run file: per body id, kind (grain, wall, intruder), radius
+        [d], mass [m], position [d], velocity [d/tau_c], omega [1/tau_c], force magnitude
+        [m d/tau_c^2] and stress [m/tau_c^2]; the box [d]; contacts as bonds (gsd) or lines
+        (xdmf)."""
+        from ..io.exports import export_run
+
+        if not as_json:
+            console.print(f"exporting {run} as {format}")
+        res = export_run(run, format, out=out, frames=frames)
+        emit(res.summary, as_json, "export")
