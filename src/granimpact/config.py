@@ -18,6 +18,7 @@ from typing import Literal, Optional
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .errors import InputError
+from .io.provenance import ENGINE_VERSION
 from .units import K_LINEAR
 
 
@@ -199,7 +200,7 @@ class ImpactConfig(_Strict):
         contact is not among them."""
         contact = self.contact.model_dump(exclude={"intruder"})
         return config_hash({"bed": self.bed.model_dump(), "contact": contact,
-                            "dt": self.run.dt, "skin": self.run.skin})
+                            "dt": self.run.dt, "skin": self.run.skin, "engine": ENGINE_VERSION})
 
     def to_toml(self) -> str:
         return dump_toml(self.model_dump(exclude_none=True))

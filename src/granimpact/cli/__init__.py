@@ -17,13 +17,28 @@ app = typer.Typer(
     rich_markup_mode=None,  # units such as [d/tau_c] are literal text, not markup
 )
 
-from . import analyze, dem, poncelet, shape, sweep  # noqa: E402
+from . import analyze, dem, export, poncelet, shape, sweep  # noqa: E402
 
 dem.register(app)
+export.register(app)
 sweep.register(app)
 app.add_typer(poncelet.app, name="poncelet")
 app.add_typer(shape.app, name="shape")
 app.add_typer(analyze.app, name="analyze")
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from .. import __version__
+
+        print(f"granimpact {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_print_version,
+                                       is_eager=True, help="print the package version and exit")):
+    pass
 
 
 def main() -> None:

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..config import BedConfig, ContactConfig, ImpactConfig
 from ..fileio import atomic_path
+from ..io.provenance import provenance
 from .contact import GRAIN, WALL, ContactTable
 from .simulation import Simulation
 from .state import State
@@ -57,6 +58,7 @@ class Bed:
             f.attrs["stats"] = json.dumps(self.stats)
             f.attrs["key"] = self.key
             f.attrs["width"] = self.state.width
+            f.attrs["provenance"] = json.dumps(provenance(), sort_keys=True)
             for name in ("pos", "vel", "omega", "radius", "mass", "kind"):
                 f.create_dataset(name, data=getattr(self.state, name), track_times=False)
         return path

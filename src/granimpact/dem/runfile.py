@@ -28,6 +28,7 @@ import pandas as pd
 
 from ..errors import InputError
 from ..fileio import atomic_path
+from ..io.provenance import provenance
 
 RUN_FORMAT = "granimpact-run"
 RUN_VERSION = 1
@@ -65,6 +66,7 @@ class RunWriter:
         a["units"] = json.dumps(units, sort_keys=True)
         a["box"] = json.dumps(box, sort_keys=True)
         a["series_units"] = json.dumps(SERIES_UNITS)
+        a["provenance"] = json.dumps(provenance(), sort_keys=True)
         b = self.f.create_group("bodies")
         _ds(b, "radius", radius)
         _ds(b, "mass", mass)
