@@ -58,7 +58,7 @@ class ContactConfig(_Strict):
         "paper",
         description="normal damping from e: 'paper' gamma_n = -2 ln(e)/tau_c, 'exact' the value "
         "that gives e exactly for two mean grains (alpha = 1); alpha != 1 always uses the "
-        "scale-free calibrated damping (see docs/physics-model.md)",
+        "scale-free calibrated damping (see docs/engine.md)",
     )
     grain: PairParams = Field(default_factory=lambda: PairParams(e=0.5, mu=0.5, kt_ratio=0.0))
     wall: PairParams = Field(default_factory=lambda: PairParams(e=0.1, mu=0.9, kt_ratio=0.0))

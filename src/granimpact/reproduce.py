@@ -77,7 +77,7 @@ def _pm(row, col) -> str:
 
 
 def check_speeds(stats: pd.DataFrame, diameter: float) -> list[Check]:
-    """Paper Fig. 'basic' (physics.md §3 items 21-22). ``stats``: one row per speed, columns
+    """Paper Fig. 'basic' (docs/theory.md §3 items 21-22). ``stats``: one row per speed, columns
     v0, z_max_mean, z_max_std, rebound_mean, rebound_std."""
     s = stats.sort_values("v0")
     v, z = s["v0"].to_numpy(float), s["z_max_mean"].to_numpy(float)
@@ -174,7 +174,7 @@ def check_friction(stats: pd.DataFrame) -> list[Check]:
         out.append(Check(
             "caption_order",
             "caption order read as depth order, deepest first: mu = 0; 0.1 kin; 0.1 static; "
-            "0.5 kin; 0.5 static (physics.md §3 item 26: unverified reading)",
+            "0.5 kin; 0.5 static (docs/theory.md §3 item 26: unverified reading)",
             bool(np.all(np.diff(zs) < 0)),
             ", ".join(f"{k}: {v:.2f}" for k, v in zip(FRICTION_ORDER, zs)),
             informational=True))

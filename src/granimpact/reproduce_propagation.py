@@ -1,6 +1,6 @@
 """The force-propagation study (issue 6): alpha = 1.4 impacts spanning M' from ~0.04 to 1.
 
-The seed paper (section "Impacts at higher speed"; physics.md section 1.5 and section 3 items
+The seed paper (section "Impacts at higher speed"; docs/theory.md §1.5 and section 3 items
 16-20) measures the speed v_f of the force front below the intruder and the participation ratio
 P for three photoelastic materials and a range of impact speeds, and finds
 
@@ -19,7 +19,7 @@ give at v0 = 1 d/tau_c (`MATERIALS`), with ``stiffness_for_m_prime``.
 
 Per run (`plan`, `run_propagation`):
 
-* t_c = ``collision_time(k, alpha, 1/2, v0)`` (convention 'a' of physics.md: two mean grains at
+* t_c = ``collision_time(k, alpha, 1/2, v0)`` (convention 'a' of docs/theory.md §1.5: two mean grains at
   relative speed v0), M' = v0 t_c / d, v_b = sqrt(pi k/4) d/tau_c;
 * time step dt = min(0.02, t_c/50); snapshots every t_c/3; the run lasts until a front moving at
   `V_SLOW` d per t_c (slower than any measured) has crossed the fitted range;
@@ -54,7 +54,7 @@ for M' > 0.4, P rising with M'.
 `fluctuation_statistics(runs)` computes, for any list of run files (e.g. the ``speeds`` study's),
 the decay time tau_d of the force fluctuations eta = F/F_slow, the PDF of eta with its
 exponential fit, and, for runs with dense snapshots, L_d and v_f from the space-time maps; it
-checks physics.md item 20 (L_d/tau_d between the intruder speed and v_f).
+checks docs/theory.md §3 item 20 (L_d/tau_d between the intruder speed and v_f).
 
 Sizes (``size``): 'tiny' (480 grains, one material, two speeds: for tests), 'quick' (1500 grains
 in a 50 d box, two materials x three speeds) and 'full' (6000 grains in 100 x 60 d, the paper's
@@ -84,7 +84,7 @@ from .sweep import apply_params
 
 ALPHA = 1.4
 K_N = 4000.0
-#: Materials by the M' they give at v0 = 1 d/tau_c (physics.md: the paper's three materials
+#: Materials by the M' they give at v0 = 1 d/tau_c (docs/theory.md §1.5: the paper's three materials
 #: had M' ~ 0.1 / 0.3 / 0.6 at 5 m/s).
 MATERIALS = {"hard": 0.3, "medium": 0.55, "soft": 1.0}
 #: Paper: v_f ~= 5.3 d/t_c below this M', faster above.
@@ -333,7 +333,7 @@ def check_tc_long(table: pd.DataFrame) -> list[Check]:
     if not len(t):
         return []
     x = (t["t_c"] * t["v_b"]).to_numpy(float)
-    return [Check("tc_long", "t_c ≫ d/v_b (physics.md §3 item 19)", bool(x.min() > 3),
+    return [Check("tc_long", "t_c ≫ d/v_b (docs/theory.md §3 item 19)", bool(x.min() > 3),
                   f"t_c v_b/d = {x.min():.1f}-{x.max():.1f}", informational=True)]
 
 
@@ -937,7 +937,7 @@ def check_ld_tau(groups: pd.DataFrame) -> list[Check]:
     detail = "; ".join(f"v0 = {r['v0']:g}: v_int = {r['v_intruder']:.3f} < L_d/τ_d = "
                        f"{r['ld_over_tau']:.3f} < v_f = {r['v_f']:.3f}: {'yes' if o else 'no'}"
                        for (_, r), o in zip(g.iterrows(), ok))
-    return [Check("ld_over_tau", "L_d/τ_d lies between the intruder speed and v_f (physics.md §3 "
+    return [Check("ld_over_tau", "L_d/τ_d lies between the intruder speed and v_f (docs/theory.md §3 "
                   "item 20)", bool(ok.all()), detail)]
 
 
@@ -993,7 +993,7 @@ def fluctuation_statistics(runs: Sequence, out=None, tail_min: float = 1.0, orde
                            min_frames: int = 20, max_frame_spacing: float = 1.0,
                            r_fit: tuple[float, float] = (R_FIT_MIN, 20.0),
                            n_pulses: int = 8) -> dict:
-    """Force-fluctuation statistics of a list of run files (physics.md items 10, 20).
+    """Force-fluctuation statistics of a list of run files (docs/theory.md §3 items 10, 20).
 
     * tau_d (``ForceFluctuations``, 1/e crossing of the pooled autocorrelation of
       eta = F/F_slow, F_slow a cubic fit; F = fy for t >= 0 until the intruder first stops),

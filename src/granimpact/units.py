@@ -1,6 +1,6 @@
 """Dimensionless DEM units and their conversion to SI.
 
-The DEM uses the units of Clark et al. (physics.md section 1.7):
+The DEM uses the units of Clark et al. (docs/theory.md §1.7):
 
 * length  ``d``      the mean grain diameter,
 * mass    ``m``      the mass of a grain of diameter exactly ``d`` (one areal density for all grains),

@@ -1,6 +1,6 @@
 """Sets of impact trajectories: loading, smoothing, and fits of the Poncelet law.
 
-The Poncelet law (docs/physics.md 1.2) is m a = m g - f(z) - h(z) v^2 on the way down, with z the
+The Poncelet law (docs/theory.md §1.2) is m a = m g - f(z) - h(z) v^2 on the way down, with z the
 depth (positive down, z = 0 at first contact) and v = dz/dt > 0. This module measures f(z) and h(z)
 from a set of trajectories of the same intruder (same mass) at different impact speeds:
 
@@ -968,7 +968,7 @@ class EnergyFit:
 def fit_energy(data, *, n_depths: int = 120, deriv_window: Optional[float] = None,
                reference: str = "auto", fit_range=None, smoothing: Optional[Smoothing] = None,
                n_boot: int = 200, seed: int = 0, min_traj: int = 3) -> EnergyFit:
-    """Kinetic-energy method (physics.md 1.2 item 8), velocities only.
+    """Kinetic-energy method (docs/theory.md §1.2 item 8), velocities only.
 
     K_i(z) = m v_i(z)^2 / 2 is linear in K_ref,i across trajectories: K = S(z) K_ref + Q(z). With
     K_ref = K0 (``reference="impact"``) this is the exact K-equation solution; K at any common depth
@@ -983,7 +983,7 @@ def fit_energy(data, *, n_depths: int = 120, deriv_window: Optional[float] = Non
     (f0, k, b) over ``fit_range``: b from the slope of ln S(z) (ln S = const - (2b/m) z), then
     f0, k by linear least squares of Q(z) on the closed form started at the top z_a of the range,
     Q = Q(z_a) e^{-c2 D} + (m g - f(z_a)) D E1(c2 D) - k D^2 E2(c2 D), D = z - z_a, c2 = 2b/m
-    (physics.md item 4; Q(z_a) free, so a transient above z_a or an offset of K_ref does not
+    (docs/theory.md §1.2 item 4; Q(z_a) free, so a transient above z_a or an offset of K_ref does not
     bias the fit). No derivative of the data is used. Errors: the same bootstrap.
     """
     from ..models.poncelet import _E1, _E2
@@ -1325,7 +1325,7 @@ class StopDepthFit:
     """z_stop = a ln(b' K0 + 1) + c over trajectories, and what it says about (f0, h).
 
     For f = f0 (k = 0), h = b the law gives exactly a = m/(2b), a b' = 1/(f0 - m g), c = 0
-    (physics.md 1.2 items 6-7), hence h_eff = m/(2a) and f0_eff = m g + 1/(a b'). With k > 0 the
+    (docs/theory.md §1.2 items 6-7), hence h_eff = m/(2a) and f0_eff = m g + 1/(a b'). With k > 0 the
     logarithm absorbs part of k and these are effective values only.
     """
 

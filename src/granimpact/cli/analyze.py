@@ -49,7 +49,7 @@ def _theory(path: Path, v_f: float) -> dict:
         k = float(cfg["contact"]["stiffness"])
         alpha = float(cfg["contact"]["alpha"])
         v0 = float(cfg["intruder"]["v0"])
-        tc = collision_time(k, alpha, 0.5, v0)  # two mean grains: convention 'a' of physics.md
+        tc = collision_time(k, alpha, 0.5, v0)  # two mean grains: convention 'a' of docs/theory.md §1.5
     except Exception:  # theory is a bonus; a run without these fields still gets its map
         return {}
     return {"alpha": alpha, "stiffness": k, "v0": v0, "t_c": tc, "m_prime": v0 * tc,

@@ -1,7 +1,7 @@
 """A single binary collision, simulated with the engine: measured restitution and duration.
 
 Users need this because the paper's damping formula does not give exactly the requested e
-(physics.md section 1.7), and for alpha != 1 the duration depends on the impact speed.
+(docs/theory.md §1.7), and for alpha != 1 the duration depends on the impact speed.
 """
 
 from __future__ import annotations

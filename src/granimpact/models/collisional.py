@@ -1,4 +1,4 @@
-"""Collisional drag model: shape functionals, drag, torque, rotational stability (physics.md 1.3-1.4).
+"""Collisional drag model: shape functionals, drag, torque, rotational stability (docs/theory.md §1.3-1.4).
 
 Functionals of the lower boundary C(x, theta) of a shape (m, z down, COM frame)::
 
@@ -11,7 +11,7 @@ Functionals of the lower boundary C(x, theta) of a shape (m, z down, COM frame):
 Drag: ``h0 = B0 I + h_tip(s)``, ``h_tip = h_inf (1 - exp(-2 s))`` for sharp (triangular) noses,
 B0 = 7.6 kg/m^2 and h_inf = 0.2 kg/m by default.
 
-Stability (physics.md 1.4, a reconstruction): ``Gamma^2 = (B0 J_theta + h_tip l_tip)/I_m`` (1/m^2),
+Stability (docs/theory.md §1.4, a reconstruction): ``Gamma^2 = (B0 J_theta + h_tip l_tip)/I_m`` (1/m^2),
 with l_tip the tip depth below the COM and I_m the moment of inertia about the COM. Two eigenvalue
 approximations of ``theta'' + (zdd/v^2) theta' - Gamma^2 theta = 0`` (' = d/dz):
 
@@ -76,7 +76,7 @@ def _closed(kind, shape, theta):
 
 
 def _edges(kind, pieces, theta):
-    """Exact per-edge sums for a polygon (physics.md 1.3): only down-facing edges count."""
+    """Exact per-edge sums for a polygon (docs/theory.md §1.3): only down-facing edges count."""
     total = 0.0
     for p in pieces:
         q = p.transformed(theta)
@@ -170,7 +170,7 @@ def J_functional(shape: Shape, theta: float = 0.0, method: str = "auto") -> floa
 
 
 def dJ_dtheta(shape: Shape, theta: float = 0.0, method: str = "auto") -> float:
-    """dJ/dtheta (m^2/rad) at theta; J_theta of physics.md 1.4 at theta = 0."""
+    """dJ/dtheta (m^2/rad) at theta; J_theta of docs/theory.md §1.4 at theta = 0."""
     return _functional("dJ", shape, theta, method)
 
 
@@ -232,7 +232,7 @@ class Drag:
 
 @dataclass(frozen=True)
 class Stability:
-    """Linear rotational stability (physics.md 1.4); lengths in m, inertia in kg m^2."""
+    """Linear rotational stability (docs/theory.md §1.4); lengths in m, inertia in kg m^2."""
 
     approximation: str
     J_theta: float

@@ -1,6 +1,6 @@
 """Forward Poncelet model of impact: m z'' = m g - f(z) - h(z) z' |z'|.
 
-Conventions (docs/physics.md section 1.1-1.2): z is the depth, positive downward, z = 0 at first
+Conventions (docs/theory.md §1.1-1.2): z is the depth, positive downward, z = 0 at first
 contact; v = dz/dt > 0 while the intruder descends. f(z) is the static (depth-dependent) resistance
 and h(z) the drag coefficient. Any consistent unit set works: SI (kg, m, s: f in N, h in kg/m, g in
 m/s^2) or DEM units (m, d, tau_c). The default ``g = 9.81`` assumes SI.
@@ -9,10 +9,10 @@ Two layers:
 
 * module-level pure functions for the common law f = f0 + k z, h = b (closed forms, vectorised over
   v0): :func:`K_linear`, :func:`v_linear`, :func:`z_stop_linear` (Lambert-W form, the corrected
-  physics.md 1.2 item 5), :func:`z_stop_lambert` (the raw Lambert-W expression), :func:`t_linear`,
+  docs/theory.md §1.2 item 5), :func:`z_stop_lambert` (the raw Lambert-W expression), :func:`t_linear`,
   :func:`t_stop_linear`;
 * :class:`PonceletLaw`, for the linear law (closed forms) or for general f(z), h(z) given as
-  callables or tables (exact K-equation solution by quadrature, physics.md 1.2 item 3).
+  callables or tables (exact K-equation solution by quadrature, docs/theory.md §1.2 item 3).
 
 Outside the bed (z < 0) a general law has f = h = 0 (free flight).
 """
@@ -91,7 +91,7 @@ def _E2(x):
 # closed forms for f = f0 + k z, h = b
 # ----------------------------------------------------------------------------------------------
 def K_linear(m, f0, k, b, v0, z, g=9.81):
-    """Kinetic energy K(z) for f = f0 + k z, h = b, from K(0) = m v0^2 / 2 (physics.md 1.2 item 4).
+    """Kinetic energy K(z) for f = f0 + k z, h = b, from K(0) = m v0^2 / 2 (docs/theory.md §1.2 item 4).
 
     ``K = (K0 - c1) exp(-c2 z) + c1 - c3 z``, written as
     ``K0 e^{-c2 z} + (m g - f0) z E1(c2 z) - k z^2 E2(c2 z)`` (c2 = 2b/m), which is stable for
@@ -115,7 +115,7 @@ def v_linear(m, f0, k, b, v0, z, g=9.81):
 
 
 def z_stop_lambert(m, f0, k, b, v0, g=9.81):
-    """Raw Lambert-W expression of the stopping depth, for k > 0 and b > 0 (physics.md 1.2 item 5).
+    """Raw Lambert-W expression of the stopping depth, for k > 0 and b > 0 (docs/theory.md §1.2 item 5).
 
     ``z_stop = c1/c3 + W0( (c2/c3) (K0 - c1) exp(-c2 c1/c3) ) / c2``. The principal branch W0 is the
     right one for every K0 >= 0: for K0 > c1 the argument is positive and W0 is the only real
@@ -168,7 +168,7 @@ def z_stop_linear(m, f0, k, b, v0, g=9.81):
 
     * b = 0, k = 0: z = K0/(f0 - m g); never stops (inf) if f0 <= m g.
     * b = 0, k > 0: positive root of K0 + (m g - f0) z - k z^2/2 = 0.
-    * b > 0, k = 0: z = (m/2b) ln[1 + (2b/m) K0/(f0 - m g)] (physics.md item 6); inf if f0 <= m g.
+    * b > 0, k = 0: z = (m/2b) ln[1 + (2b/m) K0/(f0 - m g)] (docs/theory.md §1.2 item 6); inf if f0 <= m g.
     * b > 0, k > 0: the Lambert-W form (:func:`z_stop_lambert`), polished by Newton steps on the
       closed-form K(z) (quadratic convergence; fixes the cancellation at small k).
 
@@ -217,7 +217,7 @@ def t_stop_linear(m, f0, k, b, v0, g=9.81):
     * b = 0, k = 0: t = m v0/(f0 - m g) (constant deceleration);
     * b = 0, k > 0: harmonic motion about z_eq = (m g - f0)/k with w = sqrt(k/m):
       t = [pi/2 + atan2(z_eq w, v0)] / w;
-    * b > 0, k = 0: t = m / sqrt(b (f0 - m g)) * arctan(v0 sqrt(b/(f0 - m g))) (physics.md item 6);
+    * b > 0, k = 0: t = m / sqrt(b (f0 - m g)) * arctan(v0 sqrt(b/(f0 - m g))) (docs/theory.md §1.2 item 6);
     * b > 0, k > 0: no closed form; Gauss-Legendre quadrature of t = int dz / v(z) with the
       square-root end point singularity removed (see :func:`t_linear`).
 
@@ -471,7 +471,7 @@ class PonceletLaw:
         """Integrate G' = 2h/m, Q' = m g - f - (2h/m) Q from 0 (exact K-equation solution).
 
         K(z; K0) = K0 e^{-G(z)} + Q(z) with Q = int_0^z (m g - f) e^{-(G(z) - G(z'))} dz' is
-        physics.md item 3 with the integrating factor moved inside (no overflow). Stops at the
+        docs/theory.md §1.2 item 3 with the integrating factor moved inside (no overflow). Stops at the
         first zero of K(z; K0_max) when K0_max is given (every smaller K0 stops shallower, since
         K grows with K0).
         """
@@ -607,7 +607,7 @@ class PonceletLaw:
 
         ``t_max`` defaults to t_stop (required when the law never stops). ``after_stop``:
         ``"rest"`` keeps the intruder at z_stop after its first stop (f acts as a resistance that
-        cannot push it back: the Poncelet reading, physics.md 4.10); ``"continue"`` goes on
+        cannot push it back: the Poncelet reading, docs/theory.md §4 item 10); ``"continue"`` goes on
         integrating the ODE as written, f then acting as a depth-dependent force (rebound when
         f(z_stop) > m g). Returns n samples uniform in [0, t_max].
         """

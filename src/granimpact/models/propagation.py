@@ -1,6 +1,6 @@
 """Force propagation theory: collision time, front speed, M', material -> DEM conversion.
 
-All formulas follow ``docs/physics.md`` section 1.5 (the seed paper's section "Impacts at higher
+All formulas follow ``docs/theory.md`` §1.5 (the seed paper's section "Impacts at higher
 speed").
 
 Grain force law (plate compression of one disk), with total approach ``delta``::
@@ -14,9 +14,9 @@ Collision time, front speed and the Mach-like number::
     M'  = v0 t_c / d = C(alpha) (v0/v_b)**(2/(alpha+1))
 
 ``C(alpha)`` depends on how the binary collision is idealised (the paper does not say). The
-conventions of physics.md are selectable everywhere by ``convention``:
+conventions of docs/theory.md §1.5 are selectable everywhere by ``convention``:
 
-``'a'`` (default, physics.md's main derivation)
+``'a'`` (default, the main derivation of docs/theory.md §1.5)
     two identical disks of mass m_g = rho pi d^2 w/4, relative speed v0, reduced mass m_g/2,
     f = K delta**alpha on the total approach::
 
@@ -76,7 +76,7 @@ def _check_positive(name: str, value) -> np.ndarray | float:
 def _check_convention(convention: str) -> str:
     if convention not in CONVENTIONS:
         raise InputError(
-            f"convention: must be one of {list(CONVENTIONS)} (physics.md 1.5), got {convention!r}"
+            f"convention: must be one of {list(CONVENTIONS)} (docs/theory.md §1.5), got {convention!r}"
         )
     return convention
 

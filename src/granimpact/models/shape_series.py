@@ -3,7 +3,7 @@
 * four bronze circles, D = 6.35, 10.16, 12.7, 20.32 cm;
 * ogives of width D = 9.3 cm, a/b = 1, 2, 3, tails set for equal mass; the a/b = 3 tail is the
   quoted 4.15 cm (``ogive_tail="quoted"``) or b = 4.65 cm (``"b"``): the text gives both
-  (physics.md 4.5). Plus one small ogive a/b = 1, b = 3 cm, L = 7.7 cm;
+  (docs/theory.md §4 item 5). Plus one small ogive a/b = 1, b = 3 cm, L = 7.7 cm;
 * seven triangles s = 0, 0.5, ..., 3 with W = 9.65 cm, A = 0.0107 m^2, m = 0.219 kg, tip radius
   1.5 mm; the s = 0 body is the s = 3 body turned upside down.
 

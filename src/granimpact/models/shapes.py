@@ -1,6 +1,6 @@
 """Intruder shapes: 2D rigid plates of uniform areal density (docs/collisional.md).
 
-Frame (docs/physics.md section 1.1): x horizontal, z depth **positive downward**, origin at the
+Frame (docs/theory.md §1.1): x horizontal, z depth **positive downward**, origin at the
 centre of mass (COM). The lower boundary ``C(x)`` is the depth of the lowest body point below the
 COM at abscissa x. A rotation by ``theta`` about ŷ = ẑ × x̂ maps
 ``(x, z) -> (x cos(theta) + z sin(theta), -x sin(theta) + z cos(theta))``.
@@ -31,7 +31,7 @@ _GL_X, _GL_W = np.polynomial.legendre.leggauss(64)
 
 
 def rotate(x, z, theta: float):
-    """Rotate points (or tangent vectors) by ``theta`` (rad) about ŷ (physics.md 1.1)."""
+    """Rotate points (or tangent vectors) by ``theta`` (rad) about ŷ (docs/theory.md §1.1)."""
     c, s = math.cos(theta), math.sin(theta)
     return x * c + z * s, -x * s + z * c
 
@@ -333,7 +333,7 @@ class Shape:
         body by theta (rad). NaN outside the body. With ``slope=True`` also return C'(x).
 
         ``collision=True`` uses the boundary seen by the collisional model (for triangles: the
-        sharp nose, physics.md 1.3), otherwise the true outline.
+        sharp nose, docs/theory.md §1.3), otherwise the true outline.
         """
         self._require_convex(theta)
         parts = lower_parts(self.collision_pieces if collision else self.pieces, theta)
