@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from .errors import InputError
 from .units import K_LINEAR, gravity_dem
+from ._util.provenance import ENGINE_VERSION
 
 
 class _Strict(BaseModel):
@@ -224,7 +225,7 @@ class ImpactConfig(_Strict):
         contact is not among them."""
         contact = self.contact.model_dump(exclude={"intruder"})
         return config_hash({"bed": self.bed.model_dump(), "contact": contact,
-                            "dt": self.run.dt, "skin": self.run.skin})
+                            "dt": self.run.dt, "skin": self.run.skin, "engine": ENGINE_VERSION})
 
     def to_toml(self) -> str:
         return dump_toml(self.model_dump(exclude_none=True))

@@ -18,7 +18,13 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 BASE = dict(bed=dict(n=300, width=20.0, height=20.0, settle_ke=1e-6, relax_time=20.0),
             intruder=dict(diameter=4.0),
             run=dict(t_max=30.0, threads=1, snapshot_every=10.0))
-WALL_CLOCK = {"created", "timing"}  # attributes that differ between reruns by design
+#: the contact conventions the stored files were made with (the defaults then)
+FORMER_CONVENTIONS = dict(lever_arm="radius", spring="project", slide_reset="elastic")
+#: attributes that differ between reruns by design (clock, machine), or that record the code
+#: rather than the result (provenance; the configs, which gained fields: compared key by key)
+WALL_CLOCK = {"created", "timing", "provenance"}
+#: summary entries that name the code version (the bed-cache key includes an engine salt)
+CODE_KEYS = {"bed_key"}
 
 
 def _walk(f: h5py.File) -> dict:
@@ -31,9 +37,17 @@ def _attrs(obj) -> dict:
     return {k: obj.attrs[k] for k in obj.attrs if k not in WALL_CLOCK}
 
 
+def _subset(old, new) -> bool:
+    """Every entry of ``old`` is in ``new`` with the same value (``new`` may have more)."""
+    if isinstance(old, dict):
+        return isinstance(new, dict) and all(k in new and _subset(v, new[k])
+                                             for k, v in old.items() if k not in CODE_KEYS)
+    return old == new
+
+
 def _same_attr(a, b) -> bool:
     if isinstance(a, str) and a[:1] in "{[":
-        return json.loads(a) == json.loads(b)
+        return _subset(json.loads(a), json.loads(b))
     return bool(np.array_equal(np.asarray(a), np.asarray(b)))
 
 
@@ -43,7 +57,8 @@ def test_run_file_bit_identical(model, tmp_path):
     import granimpact as gi
 
     cfg = gi.ImpactConfig.model_validate(BASE)
-    cfg = cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
+    contact = cfg.contact.with_model(model).model_copy(update=FORMER_CONVENTIONS)
+    cfg = cfg.model_copy(update={"contact": contact})
     bed = gi.prepare_bed(cfg, cache_dir=tmp_path / "beds", threads=1)
     new = gi.run_impact(cfg, out=tmp_path / f"model{model}.h5", bed=bed).path
     with h5py.File(DATA / f"golden_model{model}.h5", "r") as fo, h5py.File(new, "r") as fn:

@@ -15,7 +15,7 @@ SRC = Path(__file__).resolve().parents[2] / "src" / "granimpact"
 #: Layers from the bottom up; a module may import its own layer or a lower one.
 #: Within the engine, `io` (files) sits below `dem` so that reading a run file never loads numba.
 LAYERS = [
-    {"errors", "units", "fileio", "kinds", "_util"},
+    {"errors", "units", "fileio", "kinds", "_util", "_version"},
     {"config"},
     {"io"},
     {"models", "dem"},

@@ -1,2 +1,1 @@
-"""Files: run files, bed files, checkpoints, exports and other codes' formats (h5py and text;
-nothing here loads numba)."""
+"""Files: run files, bed files, checkpoints and exports (h5py and text; nothing here loads numba)."""

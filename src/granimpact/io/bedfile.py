@@ -9,6 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .._util.provenance import provenance
 from ..errors import InputError
 from ..fileio import atomic_path
 
@@ -41,6 +42,7 @@ def write_bed(path: str | Path, arrays: dict, width: float, bed_config: dict, co
         f.attrs["stats"] = json.dumps(stats)
         f.attrs["key"] = key
         f.attrs["width"] = width
+        f.attrs["provenance"] = json.dumps(provenance(), sort_keys=True)
         for name in BED_ARRAYS:
             f.create_dataset(name, data=np.asarray(arrays[name]), track_times=False)
     return path

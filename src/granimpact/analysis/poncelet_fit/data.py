@@ -162,11 +162,11 @@ def load_csv(path: str | Path, *, mass, g, units="SI", columns: Optional[dict] =
 
 
 def load_runfile(path: str | Path, use_measured=True) -> Trajectory:
-    """Load a DEM run file (NAME.h5) through ``granimpact.dem.runfile.load_run`` (DEM units)."""
+    """Load a DEM run file (NAME.h5) through ``granimpact.io.runfile.load_run`` (DEM units)."""
     try:
         from ...io.runfile import load_run
     except ImportError as exc:
-        raise InputError(f"{path}: DEM run files need granimpact.dem.runfile ({exc})") from None
+        raise InputError(f"{path}: DEM run files need granimpact.io.runfile ({exc})") from None
     try:
         run = load_run(path)
     except InputError:
