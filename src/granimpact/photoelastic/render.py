@@ -51,7 +51,7 @@ class Optics:
     field: str = "dark"
     light: float = 1.0
     base: float = 0.25
-    gap_level: float = 0.05
+    gap_level: float = 0.4
     gradient: tuple = (0.0, 0.0)
     blur: float = 0.7
     noise: float = 0.0
