@@ -216,10 +216,11 @@ class G2Calibration:
 
 def calibrate_g2(radius_px: float, pixel: float, optics: Optics, f_max: float | None = None,
                  n: int = 12, inner: float = 0.85) -> G2Calibration:
-    """Linear G^2(|F|) from synthetic diametral loads 0 < f <= f_max (N). Default f_max keeps
-    the centre below a quarter fringe (8 f / (D f_sigma) <= pi/4), the small-force range."""
+    """Linear G^2(|F|) from synthetic diametral loads 0 < f <= f_max (N). Default f_max: the
+    centre reaches one fringe order (dsigma = f_sigma, 8 f / (D f_sigma) = pi), the range where
+    G^2 is close to linear in |F| (beyond it the fringes near the contacts blur together)."""
     D = 2 * radius_px * pixel
-    f_max = f_max or (math.pi / 4) * D * optics.f_sigma / 8.0
+    f_max = f_max or math.pi * D * optics.f_sigma / 8.0
     forces = np.linspace(f_max / n, f_max, n)
     g2 = []
     for k, f in enumerate(forces):
