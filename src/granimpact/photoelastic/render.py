@@ -46,7 +46,7 @@ class Optics:
     seed : noise seed (frame k uses seed + k).
     """
 
-    f_sigma: float = 200.0
+    f_sigma: float = 500.0
     thickness: float = 3.2e-3
     field: str = "dark"
     light: float = 1.0
