@@ -17,13 +17,14 @@ app = typer.Typer(
     rich_markup_mode=None,  # units such as [d/tau_c] are literal text, not markup
 )
 
-from . import analyze, dem, poncelet, shape, sweep  # noqa: E402
+from . import analyze, dem, photoelastic, poncelet, shape, sweep  # noqa: E402
 
 dem.register(app)
 sweep.register(app)
 app.add_typer(poncelet.app, name="poncelet")
 app.add_typer(shape.app, name="shape")
 app.add_typer(analyze.app, name="analyze")
+photoelastic.register(app)
 
 
 def main() -> None:
