@@ -1,0 +1,90 @@
+"""Frame readers (folder, TIFF stack, video), the calibration file, and the CLI commands."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tifffile
+from typer.testing import CliRunner
+
+from granimpact.cli import app
+from granimpact.errors import InputError
+from granimpact.photoelastic.frames import Calibration, open_frames, write_frame
+
+GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_model1.h5"
+
+
+def run_main(*args):
+    return subprocess.run([sys.executable, "-c", "from granimpact.cli import main; main()", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_folder_tiff_stack_and_calibration(tmp_path):
+    rng = np.random.default_rng(0)
+    imgs = rng.uniform(0, 1, (3, 12, 17))
+    for k, im in enumerate(imgs):
+        write_frame(tmp_path / "f" / f"frame_{k:03d}.png", im)
+    stack = open_frames(tmp_path / "f")
+    assert len(stack) == 3
+    np.testing.assert_allclose(stack[1], imgs[1], atol=0.5 / 65535 + 1e-12)  # 16-bit rounding
+    tifffile.imwrite(tmp_path / "s.tif", np.round(imgs * 65535).astype(np.uint16), photometric="minisblack")
+    tif = open_frames(tmp_path / "s.tif", Calibration(pixel_size=1e-4, frame_rate=1e4, roi=(2, 10, 3, 9)))
+    assert len(tif) == 3 and tif[2].shape == (8, 6)
+    np.testing.assert_allclose(tif[2], imgs[2, 2:10, 3:9], atol=0.5 / 65535 + 1e-12)
+    cal = Calibration(pixel_size=2e-4, frame_rate=2e4, t0=-1e-3, surface_row=40.5)
+    back = Calibration.load(cal.save(tmp_path / "cal.json"))
+    assert back == cal
+    np.testing.assert_allclose(back.times(3), [-1e-3, -1e-3 + 5e-5, -1e-3 + 1e-4])
+
+
+def test_bad_inputs_name_the_field(tmp_path):
+    with pytest.raises(InputError, match="pixel_size"):
+        Calibration(pixel_size=0, frame_rate=1e4)
+    with pytest.raises(InputError, match="roi"):
+        Calibration(pixel_size=1e-4, frame_rate=1e4, roi=(5, 2, 0, 3))
+    with pytest.raises(InputError, match="no images"):
+        open_frames(tmp_path)
+    from granimpact.photoelastic.render import Optics
+
+    with pytest.raises(InputError, match="f_sigma"):
+        Optics(f_sigma=-1)
+
+
+def test_render_track_cli_and_video(tmp_path):
+    out = tmp_path / "film"
+    res = CliRunner().invoke(app, ["photoelastic", "render", str(GOLDEN), "--out", str(out),
+                                   "--movie", str(out / "impact.mp4"), "--json"])
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout.strip().splitlines()[-1])
+    assert summary["frames"] == 4        # the evenly spaced snapshots of the run
+    frames = sorted((out / "frames").iterdir())
+    assert len(frames) == 4 and all(p.suffix == ".png" for p in frames)
+    assert sorted(p.name for p in out.iterdir()) == ["calibration.json", "frames", "impact.mp4", "truth.csv"]
+    video = open_frames(out / "impact.mp4")
+    assert len(video) == 4
+    assert abs(video[0].shape[0] - summary["shape"][0]) <= 1
+    res = CliRunner().invoke(app, ["track", str(out / "frames"), "--calibration", str(out / "calibration.json"),
+                                   "--radius-px", str(summary["intruder_radius_px"]), "--cutoff", "0",
+                                   "--out", str(tmp_path / "t.csv"), "--json"])
+    assert res.exit_code == 0, res.output
+    import pandas as pd
+
+    tr = pd.read_csv(tmp_path / "t.csv")
+    truth = pd.read_csv(out / "truth.csv")
+    assert list(tr.columns[:4]) == ["t", "z", "v", "a"]
+    np.testing.assert_allclose(tr["col"], truth["col"], atol=0.2)
+    np.testing.assert_allclose(tr["row"], truth["row"], atol=0.2)
+
+
+def test_cli_help_and_exit_codes(tmp_path):
+    for cmd in (["photoelastic", "render"], ["track"], ["photoelastic", "invert"],
+                ["photoelastic", "g2"], ["photoelastic", "closed-loop"]):
+        res = CliRunner().invoke(app, [*cmd, "--help"])
+        assert res.exit_code == 0 and "--json" in res.output
+    bad = run_main("photoelastic", "render", str(GOLDEN), "--out", str(tmp_path / "x"), "--f-sigma", "-3")
+    assert bad.returncode == 2 and "f_sigma" in bad.stderr
+    bad = run_main("track", str(tmp_path), "--pixel-size", "1e-4", "--frame-rate", "1e4", "--radius-px", "10")
+    assert bad.returncode == 2 and "no images" in bad.stderr
