@@ -88,3 +88,62 @@ def test_cli_help_and_exit_codes(tmp_path):
     assert bad.returncode == 2 and "f_sigma" in bad.stderr
     bad = run_main("track", str(tmp_path), "--pixel-size", "1e-4", "--frame-rate", "1e4", "--radius-px", "10")
     assert bad.returncode == 2 and "no images" in bad.stderr
+
+
+def test_render_is_reproducible_and_g2_cli_feeds_spacetime(tmp_path):
+    from granimpact.analysis.spacetime import read_frames
+    from granimpact.photoelastic._runs import load_run
+    from granimpact.photoelastic.render import Optics, render_snapshot, view_for
+    from granimpact.units import UnitSystem
+
+    run = load_run(GOLDEN)
+    snap = run.snapshot(1)
+    u = UnitSystem()
+    view = view_for(snap, u, 10.0)
+    a = render_snapshot(snap, u, Optics(noise=0.03, seed=5), view, 2).image
+    b = render_snapshot(snap, u, Optics(noise=0.03, seed=5), view, 2).image
+    assert np.array_equal(a, b)
+    out = tmp_path / "film"
+    assert CliRunner().invoke(app, ["photoelastic", "render", str(GOLDEN), "--out", str(out)]).exit_code == 0
+    r_px = float(run.radius[snap.intruder_index]) * 10
+    assert CliRunner().invoke(app, ["track", str(out / "frames"), "--calibration", str(out / "calibration.json"),
+                                    "--radius-px", str(r_px), "--cutoff", "0", "--out", str(tmp_path / "t.csv")]).exit_code == 0
+    grains = np.flatnonzero(snap.kind == 0)
+    first = run.snapshot(0)   # the render command frames the box from the first snapshot
+    ii = first.intruder_index
+    film_view = view_for(first, u, 10.0, y_max=first.pos[ii, 1] + run.radius[ii])
+    # grain centres as an experimenter finds them: in the first frame, before the impact
+    col, row = film_view.to_pixel(first.pos[grains, 0] * u.d, first.pos[grains, 1] * u.d)
+    import pandas as pd
+
+    pd.DataFrame({"col": col, "row": row, "radius_px": snap.radius[grains] * 10}).to_csv(tmp_path / "g.csv", index=False)
+    res = CliRunner().invoke(app, ["photoelastic", "g2", str(out / "frames"), "--grains", str(tmp_path / "g.csv"),
+                                   "--track", str(tmp_path / "t.csv"), "--calibration", str(out / "calibration.json"),
+                                   "--radius-px", str(r_px), "--out", str(tmp_path / "g2.npz"), "--json"])
+    assert res.exit_code == 0, res.output
+    frames = read_frames(tmp_path / "g2.npz")
+    assert len(frames) == 4 and frames[0].value.shape == (len(grains),)
+    # the loaded snapshot (frame 1, during the impact) carries more G^2 force than the one before
+    assert frames[1].value.sum() > 2 * frames[0].value.sum()
+
+
+def test_invert_cli(tmp_path):
+    import pandas as pd
+
+    from granimpact.photoelastic.frames import write_frame
+    from granimpact.photoelastic.render import Optics
+    from granimpact.photoelastic.signals import diametral_image
+
+    optics = Optics(f_sigma=200.0)
+    f, radius, pixel = 0.2, 25.0, 1e-4
+    img, (c, r) = diametral_image(f, radius, pixel, optics)
+    write_frame(tmp_path / "g.png", img)
+    pd.DataFrame({"grain": [1, 1], "col": [c, c], "row": [r, r], "radius_px": [radius, radius],
+                  "beta_deg": [90.0, 270.0]}).to_csv(tmp_path / "c.csv", index=False)
+    res = CliRunner().invoke(app, ["photoelastic", "invert", str(tmp_path / "g.png"), "--grains", str(tmp_path / "c.csv"),
+                                   "--pixel-size", str(pixel), "--f-sigma", "200", "--out", str(tmp_path / "f.csv"), "--json"])
+    assert res.exit_code == 0, res.output
+    out = pd.read_csv(tmp_path / "f.csv")
+    # the diametral pair comes back (16-bit PNG rounding only): 1 % and 1 degree
+    np.testing.assert_allclose(out["f_N"], [f, f], rtol=0.01)
+    assert np.all(np.abs(out["alpha_deg"]) < 1.0)

@@ -10,7 +10,7 @@
 * :func:`g2_image` and :func:`grain_g2` - the squared intensity gradient
   G^2 = (g1^2/4 + g2^2/4 + g3^2/8 + g4^2/8) / 4 with g1, g2 the horizontal and vertical and
   g3, g4 the diagonal differences across a pixel, averaged over each grain (inside
-  ``inner`` times its radius, away from its dark edge).
+  ``margin`` px of its rim, so that neither the stencil nor the blur reaches its edge).
 * :func:`calibrate_g2` - G^2 against |F| for synthetic diametral loads: the linear law that
   turns G^2 into a force.
 * :func:`g2_spacetime_frames` - per-grain forces from G^2 in each frame as the ``Frame`` objects
@@ -145,26 +145,25 @@ def g2_image(image) -> np.ndarray:
     """Per-pixel G^2 of the standard four-direction stencil (0 on the outermost pixels)."""
     I = np.asarray(image, float)
     g = np.zeros_like(I)
-    c = I[1:-1, 1:-1]
     g1 = I[1:-1, :-2] - I[1:-1, 2:]
     g2 = I[:-2, 1:-1] - I[2:, 1:-1]
     g3 = I[:-2, 2:] - I[2:, :-2]
     g4 = I[2:, 2:] - I[:-2, :-2]
     g[1:-1, 1:-1] = (g1 ** 2 / 4 + g2 ** 2 / 4 + g3 ** 2 / 8 + g4 ** 2 / 8) / 4
-    del c
     return g
 
 
-def grain_g2(image, centres, radii, inner: float = 0.85) -> np.ndarray:
-    """Mean G^2 over each grain: centres (n, 2) as (col, row) px, radii (n,) px; pixels within
-    ``inner`` times the radius."""
+def grain_g2(image, centres, radii, margin: float = 2.5) -> np.ndarray:
+    """Mean G^2 over each grain: centres (n, 2) as (col, row) px, radii (n,) px; pixels more
+    than ``margin`` px inside the rim (at least the inner half of the grain): the stencil
+    reaches 1 px and the blur about 2 sigma, and the grain's edge must not count as a fringe."""
     G = g2_image(image)
     rows, cols = G.shape
     centres = np.asarray(centres, float)
     radii = np.broadcast_to(np.asarray(radii, float), (len(centres),))
     out = np.full(len(centres), np.nan)
     for k, ((c, r), rad) in enumerate(zip(centres, radii)):
-        rr = inner * rad
+        rr = max(rad - margin, 0.5 * rad)
         r0, r1 = max(int(r - rr), 0), min(int(r + rr) + 2, rows)
         c0, c1 = max(int(c - rr), 0), min(int(c + rr) + 2, cols)
         R, C = np.mgrid[r0:r1, c0:c1]
@@ -205,8 +204,13 @@ class G2Calibration:
     g2: np.ndarray
 
     def force(self, g2) -> np.ndarray:
-        """|F| (N) from G^2 (clipped at 0)."""
-        return np.maximum((np.asarray(g2, float) - self.intercept) / self.slope, 0.0)
+        """|F| (N) from G^2: the linear law over the calibrated range; below the G^2 measured
+        at its smallest load (G^2 starts from 0 faster than linearly) a straight line from
+        (0, 0) to that point, so that an unloaded grain reads 0."""
+        g2 = np.asarray(g2, float)
+        lin = np.maximum((g2 - self.intercept) / self.slope, 0.0)
+        g_lo, f_lo = float(self.g2[0]), float(self.forces[0])
+        return np.where(g2 < g_lo, np.clip(g2, 0.0, None) / g_lo * f_lo, np.maximum(lin, f_lo))
 
     @property
     def summary(self) -> dict:
@@ -215,22 +219,30 @@ class G2Calibration:
 
 
 def calibrate_g2(radius_px: float, pixel: float, optics: Optics, f_max: float | None = None,
-                 n: int = 12, inner: float = 0.85) -> G2Calibration:
-    """Linear G^2(|F|) from synthetic diametral loads 0 < f <= f_max (N). Default f_max: the
-    centre reaches one fringe order (dsigma = f_sigma, 8 f / (D f_sigma) = pi), the range where
-    G^2 is close to linear in |F| (beyond it the fringes near the contacts blur together)."""
+                 n: int = 12, margin: float = 2.5, min_r2: float = 0.99) -> G2Calibration:
+    """Linear G^2(|F|) from synthetic diametral loads f_max/n, ..., f_max (N).
+
+    Default f_max: the centre reaches one fringe order (dsigma = f_sigma, 8 f / (D f_sigma) =
+    pi), the range where G^2 is close to linear in |F| for well-resolved grains (about 20 px
+    radius and more). On coarser images the fringes near the contacts merge sooner, so the fit
+    keeps the largest range of the smallest forces (at least 5 of them) with R^2 >= ``min_r2``;
+    ``forces`` records the range used.
+    """
     D = 2 * radius_px * pixel
     f_max = f_max or math.pi * D * optics.f_sigma / 8.0
     forces = np.linspace(f_max / n, f_max, n)
     g2 = []
     for k, f in enumerate(forces):
         img, c = diametral_image(f, radius_px, pixel, optics, frame_index=k)
-        g2.append(grain_g2(img, [c], [radius_px], inner)[0])
+        g2.append(grain_g2(img, [c], [radius_px], margin)[0])
     g2 = np.asarray(g2)
-    slope, icpt = np.polyfit(forces, g2, 1)
-    pred = slope * forces + icpt
-    r2 = 1 - np.sum((g2 - pred) ** 2) / np.sum((g2 - g2.mean()) ** 2)
-    return G2Calibration(float(slope), float(icpt), float(r2), float(radius_px), forces, g2)
+    for m in range(n, min(5, n) - 1, -1):
+        slope, icpt = np.polyfit(forces[:m], g2[:m], 1)
+        res = g2[:m] - (slope * forces[:m] + icpt)
+        r2 = 1 - np.sum(res ** 2) / np.sum((g2[:m] - g2[:m].mean()) ** 2)
+        if r2 >= min_r2:
+            break
+    return G2Calibration(float(slope), float(icpt), float(r2), float(radius_px), forces[:m], g2[:m])
 
 
 def g2_spacetime_frames(frames, times, centres, radii, calibration: G2Calibration, track,
