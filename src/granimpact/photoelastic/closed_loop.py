@@ -244,13 +244,17 @@ def run_closed_loop(quick: bool = False, out=None, units: UnitSystem | None = No
         zimg = render_snapshot(snap, units, optics, zview, 999).image
         probs = problems_from_snapshot(snap, zview, units, bodies)
         fits = invert_frame(zimg, probs, zview.pixel, optics, balance=0.0)
-        ferr, aerr, secs = [], [], []
+        ferr, aerr, secs, ferr_strong, aerr_strong, ferr_of_max = [], [], [], [], [], []
         for ft in fits:
             e = ft.errors()
             fmax = ft.problem.true_f.max()
             ok = ft.problem.true_f >= 0.1 * fmax  # weaker contacts leave almost no fringes
+            strong = ft.problem.true_f >= 0.3 * fmax
             ferr += list(e["force_rel_err"][ok])
             aerr += list(e["angle_err_deg"][ok])
+            ferr_strong += list(e["force_rel_err"][strong])
+            aerr_strong += list(e["angle_err_deg"][strong])
+            ferr_of_max += list(np.abs(ft.f - ft.problem.true_f)[ok] / fmax)
             secs.append(ft.seconds)
         checks = [
             Check("z rms tracked vs true [px]", z_rms_px, MAX_Z_RMS_PX, "<="),
@@ -271,6 +275,9 @@ def run_closed_loop(quick: bool = False, out=None, units: UnitSystem | None = No
             "inverted_grains": len(fits), "inverted_contacts": len(ferr),
             "force_err_median": float(np.median(ferr)), "force_err_max": float(np.max(ferr)),
             "angle_err_median_deg": float(np.median(aerr)), "angle_err_max_deg": float(np.max(aerr)),
+            "force_err_of_grain_max_max": float(np.max(ferr_of_max)),
+            "strong_contacts": len(ferr_strong), "strong_force_err_max": float(np.max(ferr_strong)),
+            "strong_angle_err_max_deg": float(np.max(aerr_strong)),
             "seconds_per_grain": float(np.mean(secs)), "wall_s": time.perf_counter() - t_wall,
             "passed": None,
         }
