@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from granimpact.photoelastic.invert import GrainProblem, invert_frame, invert_grain
+from granimpact.photoelastic.invert import GrainProblem, invert_frame, invert_frames, invert_grain
 from granimpact.photoelastic.render import Optics, finish
 from granimpact.photoelastic.signals import calibrate_g2, diametral_image, grain_g2
 from granimpact.photoelastic.stress import delta_sigma
@@ -68,8 +68,10 @@ def test_frame_inversion_in_parallel_matches_serial():
     probs = [GrainProblem(c, RADIUS_PX, beta, f, alpha, "a"), GrainProblem(c, RADIUS_PX, beta, f, alpha, "b")]
     serial = invert_frame(img, probs, PIXEL, OPTICS)
     par = invert_frame(img, probs, PIXEL, OPTICS, workers=2)
-    for s, p in zip(serial, par):
+    many = invert_frames([img, img], [probs[:1], probs[1:]], PIXEL, OPTICS, scheduler="threads")
+    for s, p, m in zip(serial, par, [many[0][0], many[1][0]]):
         np.testing.assert_allclose(s.f, p.f, rtol=1e-10)
+        np.testing.assert_allclose(s.f, m.f, rtol=1e-10)
 
 
 def test_g2_linear_in_force_at_small_force():

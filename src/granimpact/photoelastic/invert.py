@@ -213,16 +213,16 @@ def invert_frame(image, problems, pixel: float, optics: Optics, workers: int = 1
 
 
 def invert_frames(images, problems_per_frame, pixel: float, optics: Optics, client=None,
-                  **kwargs) -> list[list[GrainFit]]:
-    """Many frames on Dask: one task per frame (``client``: a distributed Client, or None for
-    the local process scheduler)."""
+                  scheduler: str = "processes", **kwargs) -> list[list[GrainFit]]:
+    """Many frames on Dask: one task per frame (``client``: a distributed Client; None: the
+    local ``scheduler``, "processes" or "threads")."""
     import dask
 
     tasks = [dask.delayed(invert_frame)(img, probs, pixel, optics, **kwargs)
              for img, probs in zip(images, problems_per_frame)]
     if client is not None:
         return list(client.gather(client.compute(tasks)))
-    return list(dask.compute(*tasks, scheduler="processes"))
+    return list(dask.compute(*tasks, scheduler=scheduler))
 
 
 def problems_from_snapshot(snapshot, view, units, bodies, label_prefix: str = "grain") -> list[GrainProblem]:
