@@ -77,11 +77,21 @@ def test_render_track_cli_and_video(tmp_path):
     assert list(tr.columns[:4]) == ["t", "z", "v", "a"]
     np.testing.assert_allclose(tr["col"], truth["col"], atol=0.2)
     np.testing.assert_allclose(tr["row"], truth["row"], atol=0.2)
+    res = CliRunner().invoke(app, ["photoelastic", "signal", str(out / "frames"), "--track", str(tmp_path / "t.csv"),
+                                   "--calibration", str(out / "calibration.json"),
+                                   "--radius-px", str(summary["intruder_radius_px"]), "--depth", "0.004",
+                                   "--cutoff", "0", "--out", str(tmp_path / "s.csv"), "--json"])
+    assert res.exit_code == 0, res.output
+    sig = pd.read_csv(tmp_path / "s.csv")
+    # plumbing only (signal vs force is tested on a finely sampled film in tests/integration):
+    # the first frame is the background, and light appears under the intruder once it pushes
+    assert sig["I_all"][0] == 0.0
+    assert sig["I_all"][1] > 1.0 and list(sig.columns) == ["t", "I_all", "I_all_filtered"]
 
 
 def test_cli_help_and_exit_codes(tmp_path):
     for cmd in (["photoelastic", "render"], ["track"], ["photoelastic", "invert"],
-                ["photoelastic", "g2"], ["photoelastic", "closed-loop"]):
+                ["photoelastic", "g2"], ["photoelastic", "signal"], ["photoelastic", "closed-loop"]):
         res = CliRunner().invoke(app, [*cmd, "--help"])
         assert res.exit_code == 0 and "--json" in res.output
     bad = run_main("photoelastic", "render", str(GOLDEN), "--out", str(tmp_path / "x"), "--f-sigma", "-3")

@@ -216,6 +216,60 @@ def track_cmd(
     emit(summary, as_json, "track")
 
 
+def _outline(radius_px, triangle, pixel_size):
+    from ..errors import InputError
+    from ..photoelastic.shapes import Outline
+
+    if (radius_px is None) == (triangle is None):
+        raise InputError("outline: give exactly one of --radius-px or --triangle")
+    if radius_px is not None:
+        return Outline.disk(radius_px)
+    w, h = _pair(triangle, "--triangle")
+    return Outline.triangle(w / pixel_size, h / pixel_size)
+
+
+@app.command("signal")
+def signal_cmd(
+    frames: Path = Arg(..., help="A folder of images, a multi-page TIFF or a video."),
+    track_csv: Path = Opt(..., "--track", help="The intruder track (CSV of 'granimpact track')."),
+    calibration: Path = Opt(..., "--calibration", help="calibration.json; its background frame (if any) is subtracted, else the first frame."),
+    radius_px: Optional[float] = Opt(None, "--radius-px", help="Disk intruder radius [px]."),
+    triangle: Optional[str] = Opt(None, "--triangle", help="Triangle intruder, tip down: WIDTH,HEIGHT [m] (adds tip and sides regions)."),
+    depth: float = Opt(..., "--depth", help="Width of the region outside the intruder [m], > 0 (about one grain diameter)."),
+    half_angle: float = Opt(45.0, "--half-angle", help="Region within this angle of straight down [deg], in (0, 180]."),
+    tip_size: Optional[float] = Opt(None, "--tip-size", help="Triangles: the tip region reaches this far from the tip [m]; default --depth."),
+    flat: Optional[Path] = Opt(None, "--flat", help="Lighting frame to divide by (flat field), optional."),
+    cutoff: float = Opt(133.0, "--cutoff", help="Zero-phase low-pass cutoff [Hz], as for the acceleration; 0 = none."),
+    out: Path = Opt(Path("signal.csv"), "--out", help="CSV: t [s], I_<region> and I_<region>_filtered [intensity x px]."),
+    as_json: bool = Opt(False, "--json", help=JSON_HELP),
+):
+    """Summed background-corrected intensity under the tracked intruder, filtered like a."""
+    import numpy as np
+
+    from ..errors import InputError
+    from ..fileio import atomic_path
+    from ..photoelastic.frames import Calibration, open_frames, read_image
+    from ..photoelastic.signals import intensity_signal
+    from ..photoelastic.track import Track
+
+    if not 0 < half_angle <= 180:
+        raise InputError(f"--half-angle: must be in (0, 180] degrees, got {half_angle}")
+    cal = Calibration.load(calibration)
+    outline = _outline(radius_px, triangle, cal.pixel_size)
+    tr = Track.from_csv(track_csv, outline, cal.pixel_size, cutoff or math.nan)
+    stack = open_frames(frames, cal)
+    if len(stack) != tr.t.size:
+        raise InputError(f"--track: has {tr.t.size} frames, the film has {len(stack)}")
+    fl = None if flat is None else cal.crop(read_image(flat))
+    sig = intensity_signal(stack, tr, depth / cal.pixel_size, background=cal.background_image(), flat=fl,
+                           half_angle=np.deg2rad(half_angle),
+                           tip_size=None if tip_size is None else tip_size / cal.pixel_size,
+                           cutoff=cutoff or math.nan)
+    with atomic_path(out) as tmp:
+        sig.to_frame().to_csv(tmp, index=False, float_format="%.10g")
+    emit({**sig.summary, "out": str(out)}, as_json, "signal")
+
+
 @app.command("g2")
 def g2_cmd(
     frames: Path = Arg(..., help="A folder of images, a multi-page TIFF or a video."),
@@ -242,15 +296,11 @@ def g2_cmd(
     cal = Calibration.load(calibration)
     optics = _optics(f_sigma, field, 0.0, blur, base, gap_level, light, None, 0)
     g = pd.read_csv(grains)
-    tr = pd.read_csv(track_csv)
     stack = open_frames(frames, cal)
-    n = min(len(stack), len(tr))
+    n = min(len(stack), len(pd.read_csv(track_csv)))
     rad = g["radius_px"].to_numpy(float)
     calib = calibrate_g2(float(np.median(rad)), cal.pixel_size, optics)
-    t_obj = Track(t=tr["t"].to_numpy()[:n], col=tr["col"].to_numpy()[:n], row=tr["row"].to_numpy()[:n],
-                  theta=tr["theta"].to_numpy()[:n], z=None, z_err=None, z_f=None, v=None, a=None,
-                  v_err=None, a_err=None, pixel_size=cal.pixel_size, cutoff=math.nan,
-                  outline=Outline.disk(radius_px))
+    t_obj = Track.from_csv(track_csv, Outline.disk(radius_px), cal.pixel_size)
     fr = g2_spacetime_frames([stack[k] for k in range(n)], t_obj.t, g[["col", "row"]].to_numpy(float),
                              rad, calib, t_obj, cal.pixel_size, UnitSystem(d=d))
     save_spacetime_npz(out, fr)

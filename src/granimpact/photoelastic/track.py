@@ -198,6 +198,25 @@ class Track:
             self.to_frame().to_csv(tmp, index=False, float_format="%.10g")
         return path
 
+    @classmethod
+    def from_csv(cls, path, outline: Outline, pixel_size: float, cutoff: float = math.nan) -> "Track":
+        """A track read back from the CSV of :meth:`save_csv` (for the signal and G^2 steps)."""
+        import pandas as pd
+
+        try:
+            df = pd.read_csv(path)
+        except Exception as exc:  # pandas raises many types
+            raise InputError(f"track: cannot read {path}: {exc}") from None
+        need = {"t", "z", "v", "a", "col", "row", "theta"}
+        if not need <= set(df.columns):
+            raise InputError(f"track: {path} needs the columns {sorted(need)} of 'granimpact track'")
+        col = {k: df[k].to_numpy(float) for k in df.columns if k in need | {"z_filtered", "z_err", "v_err", "a_err"}}
+        nan = np.full(len(df), np.nan)
+        return cls(t=col["t"], col=col["col"], row=col["row"], theta=col["theta"], z=col["z"],
+                   z_err=col.get("z_err", nan), z_f=col.get("z_filtered", col["z"]), v=col["v"],
+                   a=col["a"], v_err=col.get("v_err", nan), a_err=col.get("a_err", nan),
+                   pixel_size=float(pixel_size), cutoff=float(cutoff), outline=outline)
+
     def to_trajectory(self, mass: float, g: float = 9.81, label: str = "tracked"):
         """The raw depth as a Poncelet-fit trajectory (SI)."""
         from ..analysis.trajectories import from_arrays
