@@ -142,6 +142,33 @@ class ClosedLoopResult:
         return files
 
 
+def _front_speeds(run, snaps, frames, view, units, optics, tr, px_per_d):
+    """v_f (d/tau_c) and its error from the space-time map of per-grain G^2 forces in the film,
+    and from the run's own grain forces, over the first 6 tau_c. The grain centres are the
+    run's (an experiment would detect them in each frame)."""
+    from ..analysis.spacetime import SpaceTime, frames_from_run
+    from .signals import calibrate_g2, g2_spacetime_frames
+
+    sel = [k for k, s in enumerate(snaps) if -0.5 <= s.t <= 6.0]
+    g = np.flatnonzero(snaps[0].kind == 0)
+    centres = np.stack([np.column_stack(view.to_pixel(snaps[k].pos[g, 0] * units.d,
+                                                      snaps[k].pos[g, 1] * units.d)) for k in sel])
+    radii = run.radius[g] * px_per_d
+    cal = calibrate_g2(float(np.median(radii)), view.pixel, optics)
+    sub = type(tr)(**{**tr.__dict__, "col": tr.col[sel], "row": tr.row[sel]})
+    film = g2_spacetime_frames([frames[k] for k in sel], [snaps[k].t * units.tau_c for k in sel],
+                               centres, radii, cal, sub, view.pixel, units,
+                               width=float(run.box["width"]) * units.d)
+    truth = frames_from_run(run, "force", indices=[int(np.flatnonzero(np.isclose(run.snapshot_times, snaps[k].t))[0]) for k in sel])
+    depth = 0.6 * float(run.config["bed"]["height"])
+    st = dict(slice_width=np.pi / 4, r_max=depth + 2, dr=0.5)
+    out = []
+    for fr in (film, truth):
+        front = SpaceTime(**st).compute(fr).front(r_range=(1.0, depth))
+        out += [front.v_f, front.v_f_err]
+    return tuple(out)
+
+
 def _impact(out: Path, quick: bool, frame_every: float):
     from ..config import ImpactConfig
     from ..dem import prepare_bed, run_impact
@@ -221,6 +248,11 @@ def run_closed_loop(quick: bool = False, out=None, units: UnitSystem | None = No
         win = (t >= 0) & (t <= (stop if math.isfinite(stop) else t[-1]))
         a, b, corr = rescale(sig.filtered["all"][win], F_f[win])
 
+        say("front speed from G^2")
+        vf_film, vf_film_err, vf_true, vf_true_err = _front_speeds(run, snaps, frames, view, units,
+                                                                   optics, tr, px_per_d)
+        vf_rel = abs(vf_film - vf_true) / vf_true
+
         say("inverting grains")
         k_max = int(np.argmax(np.interp(t / units.tau_c, s["t"], s["fy"])))
         snap = snaps[k_max]
@@ -271,6 +303,8 @@ def run_closed_loop(quick: bool = False, out=None, units: UnitSystem | None = No
             "z_max_err_px": float(np.max(np.abs(tr.z - z_true)) / view.pixel),
             "f0_tracked_N": fit_tr["f0"], "f0_true_N": fit_true["f0"],
             "h_tracked_kg_m": fit_tr["h"], "h_true_kg_m": fit_true["h"],
+            "v_f_film_d_tau": vf_film, "v_f_film_err": vf_film_err, "v_f_true_d_tau": vf_true,
+            "v_f_true_err": vf_true_err, "v_f_rel_diff": vf_rel,
             "signal_force_corr": corr, "signal_scale_N": a, "signal_offset_N": b,
             "inverted_grains": len(fits), "inverted_contacts": len(ferr),
             "force_err_median": float(np.median(ferr)), "force_err_max": float(np.max(ferr)),
