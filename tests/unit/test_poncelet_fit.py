@@ -212,7 +212,7 @@ def test_csv_loading_with_column_map_and_units(tmp_path, linear_set):
 
 
 def test_sweep_folder_with_run_files(tmp_path, monkeypatch):
-    # stand-in for granimpact.dem.runfile (the engine is not needed to test the loader)
+    # stand-in for granimpact.io.runfile (the engine is not needed to test the loader)
     import sys
     import types
 

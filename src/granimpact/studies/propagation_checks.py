@@ -70,7 +70,7 @@ SIZES = {
 
 
 # -- checks ------------------------------------------------------------------------------------
-# `Check` is the one of granimpact.reproduce (statement, PASS/FAIL, numbers)
+# `Check` is the one of granimpact.studies.registry (statement, PASS/FAIL, numbers)
 
 
 def _ok(table: pd.DataFrame, *cols) -> pd.DataFrame:
