@@ -173,7 +173,9 @@ def test_triangle_matches_shape_module():
 
 def test_curved_shapes_against_shape_module():
     Ls = 0.004
-    for sh, n in [(ms.Circle(0.04), 64), (ms.Ogive(2.0, 0.04, 0.02), 128)]:
+    half_disk = ms.Profile(lambda x: 0.02 * np.sqrt(np.clip(1 - (x / 0.02) ** 2, 0, None)), 0.04,
+                           tail=0.01)
+    for sh, n in [(ms.Circle(0.04), 64), (ms.Ogive(2.0, 0.04, 0.02), 128), (half_disk, 64)]:
         b = Spheropolygon.from_shape(sh, Ls, n_vertices=n, rounding=0.05)
         assert b.area == pytest.approx(sh.area / Ls**2, rel=1e-12)  # fit = "area"
         # polygonisation with n vertices: COM and radius of gyration off by O(1/n^2)
@@ -188,6 +190,11 @@ def test_curved_shapes_against_shape_module():
 
 
 def test_bad_input():
+    wavy = ms.Profile(lambda x: 0.01 * np.cos(x / 0.004), 0.04, tail=0.03)
+    with pytest.raises(InputError, match="not convex"):
+        Spheropolygon.from_shape(wavy, 0.004)
+    with pytest.raises(InputError, match="length_scale"):
+        Spheropolygon.from_shape(ms.Circle(0.04), 0.0)
     with pytest.raises(InputError, match="convex"):
         Spheropolygon.polygon([(0, 0), (2, 0), (1, 0.2), (1, 2)])
     with pytest.raises(InputError, match="rounding"):
@@ -247,7 +254,9 @@ def test_closest_point_against_brute_force(seed):
     rng = np.random.default_rng(100 + seed)
     bodies = [Spheropolygon.triangle(float(rng.uniform(0.3, 3)), 6.0, 2.0, 0.4),
               Spheropolygon.regular(int(rng.integers(3, 9)), 3.0, 0.3, angle=rng.uniform(0, 6)),
-              Spheropolygon.regular(2, 2.0, 0.5), Spheropolygon.regular(1, 0.0, 1.0)]
+              Spheropolygon.regular(2, 2.0, 0.5), Spheropolygon.regular(1, 0.0, 1.0),
+              Spheropolygon.from_core(np.stack([np.cos(a := np.sort(rng.uniform(0, 6.28, 7))),
+                                                0.5 * np.sin(a)], 1) * 4, 0.2)]
     for b in bodies:
         pts = rng.uniform(-7, 7, (300, 2))
         d_ref, q_ref = brute_distance(b.vertices, pts)
@@ -260,6 +269,16 @@ def test_closest_point_against_brute_force(seed):
         assert np.all(np.hypot(*(got[out, 1:3] - q_ref[out]).T) < 0.05), b.name
         nrm = (pts[out] - got[out, 1:3]) / got[out, 0][:, None]
         assert np.allclose(got[out, 3:5], nrm, atol=1e-12)
+
+
+def test_collinear_vertices_are_merged():
+    """A vertex in the middle of an edge is dropped, so the one-edge closest-point search
+    cannot stop at it: points above the merged edge get their true distance."""
+    b = Spheropolygon.polygon([(0, 0), (1, 0), (3, 0), (3, 2), (0, 2)], 0.0)
+    assert b.n == 4
+    for px in np.linspace(0.05, 2.95, 30):
+        d = core_closest(px - b.origin[0], -0.7 - b.origin[1], b.vertices, b.normals)[0]
+        assert d == pytest.approx(0.7, abs=1e-13)
 
 
 def test_contact_point_on_surface_and_rotation():
@@ -519,3 +538,56 @@ def test_grain_hits_rounded_vertex_like_a_disk():
         if x <= 0 and vg @ nrm > 0 and dist > r + 0.5 + 0.01:
             break
     assert got[5] == pytest.approx(vg, abs=1e-10)
+
+
+def test_sliding_over_a_vertex_keeps_the_tangential_spring():
+    """A grain slid at constant speed u and fixed overlap along edge 0, round vertex 1 and
+    along edge 1 of a pinned triangle: the contact-point velocity is purely tangential, and a
+    Cundall-Strack spring (turned onto the new tangent keeping its length, then integrated)
+    grows as -k_t u s with no jump at either seam, s the path length."""
+    b = Spheropolygon.triangle(1.0, 6.0, 2.0, 0.4)
+    v, nrm = b.vertices, b.normals
+    D = 0.5 + b.rounding - 0.05
+    e0, e1 = v[1] - v[0], v[2] - v[1]
+    l0, l1 = np.hypot(*e0), np.hypot(*e1)
+    a0, a1 = math.atan2(nrm[0, 1], nrm[0, 0]), math.atan2(nrm[1, 1], nrm[1, 0])
+    sweep = (a1 - a0) % (2 * math.pi)
+    s_edge0, s_arc, s_edge1 = 0.7 * l0, D * sweep, 0.7 * l1
+    u, ds, kt = 0.3, 1e-3, 2.0
+    dt = ds / u
+
+    def at(s):
+        """Grain centre and velocity at path length s."""
+        if s < s_edge0:
+            return v[0] + (0.3 * l0 + s) * e0 / l0 + D * nrm[0], u * e0 / l0
+        s -= s_edge0
+        if s < s_arc:
+            a = a0 + s / D
+            return v[1] + D * np.array([math.cos(a), math.sin(a)]), u * np.array([-math.sin(a), math.cos(a)])
+        s -= s_arc
+        return v[1] + s * e1 / l1 + D * nrm[1], u * e1 / l1
+
+    total = s_edge0 + s_arc + s_edge1
+    xi = np.zeros(2)
+    fts, feats = [], []
+    for k in range(int(total / ds)):
+        s = k * ds
+        p, vel = at(s)
+        x, dist, nx, ny, lx, ly, ax, ay, f = polygon_contact(p[0], p[1], 0.5, 1.0, 0.0, v, nrm,
+                                                             b.rounding, 0.5)
+        assert x == pytest.approx(0.05, abs=1e-12)
+        _, _, vn, vt = contact_velocity(vel[0], vel[1], 0.0, ax, ay, 0.0, 0.0, 0.0, lx, ly, nx, ny)
+        assert abs(vn) < 1e-12 and vt == pytest.approx(u, abs=1e-12)
+        # spring: turn onto the current tangent keeping its length, then integrate v_t
+        length = math.hypot(*xi)
+        xi -= (xi @ [nx, ny]) * np.array([nx, ny])
+        if length > 0:
+            xi *= length / math.hypot(*xi)
+        xi += vt * np.array([-ny, nx]) * dt
+        fts.append(-kt * (xi @ [-ny, nx]))
+        feats.append(f)
+    fts = np.array(fts)
+    s = (np.arange(len(fts)) + 1) * ds
+    assert fts == pytest.approx(-kt * s, rel=1e-9)
+    assert np.max(np.abs(np.diff(fts))) <= kt * ds * (1 + 1e-9)
+    assert sorted(set(feats)) == [0, 1, b.n + 1]  # edge 0, vertex 1, edge 1

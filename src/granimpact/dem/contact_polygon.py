@@ -48,12 +48,61 @@ from .neighbors import min_image
 
 
 @nb.njit(inline="always", cache=True)
+def _max_edge_height(bx, by, verts, normals):
+    """Largest signed distance of (bx, by) from the edge lines, and that edge."""
+    hmax = -1e300
+    kmax = 0
+    for k in range(verts.shape[0]):
+        h = (bx - verts[k, 0]) * normals[k, 0] + (by - verts[k, 1]) * normals[k, 1]
+        if h > hmax:
+            hmax = h
+            kmax = k
+    return hmax, kmax
+
+
+@nb.njit(inline="always", cache=True)
+def _clamp_on_edge(bx, by, verts, normals, k):
+    """Closest point of edge k (as a segment) to (bx, by): distance, point, normal, feature."""
+    n = verts.shape[0]
+    k1 = k + 1 if k + 1 < n else 0
+    x0 = verts[k, 0]
+    y0 = verts[k, 1]
+    ex = verts[k1, 0] - x0
+    ey = verts[k1, 1] - y0
+    t = ((bx - x0) * ex + (by - y0) * ey) / (ex * ex + ey * ey)
+    if t <= 0.0:
+        px = x0
+        py = y0
+        f = n + k
+    elif t >= 1.0:
+        px = verts[k1, 0]
+        py = verts[k1, 1]
+        f = n + k1
+    else:
+        px = x0 + t * ex
+        py = y0 + t * ey
+        f = k
+    dx = bx - px
+    dy = by - py
+    d = math.sqrt(dx * dx + dy * dy)
+    if d > 0.0:
+        return d, px, py, dx / d, dy / d, f
+    return 0.0, px, py, normals[k, 0], normals[k, 1], f
+
+
+@nb.njit(inline="always", cache=True)
 def core_closest(bx, by, verts, normals):
     """Closest point of a convex core polygon to the body-frame point (bx, by).
 
     Returns (dist, qx, qy, nx, ny, feature): signed distance (negative inside the core),
     closest core point q, outward unit normal (from q toward the point; inside the core, or on
     its boundary, the normal of the nearest edge) and the feature id, all in the body frame.
+
+    One pass over the edges: outside a convex polygon the closest point lies on the edge of
+    largest edge-line distance h_k, or on one of its two end vertices (the vertex's normal cone
+    is bounded by the normals of its two edges, and every other edge has a smaller h), so the
+    clamped projection on that single edge is exact. Needs a core without collinear vertices
+    (the constructors remove them).
     """
     n = verts.shape[0]
     if n == 1:  # a disk: the core is one point
@@ -63,52 +112,11 @@ def core_closest(bx, by, verts, normals):
         if d > 0.0:
             return d, verts[0, 0], verts[0, 1], dx / d, dy / d, 1
         return 0.0, verts[0, 0], verts[0, 1], 1.0, 0.0, 1
-    # largest edge-line distance: negative for every edge means inside the core
-    hmax = -1e300
-    kmax = 0
-    for k in range(n):
-        h = (bx - verts[k, 0]) * normals[k, 0] + (by - verts[k, 1]) * normals[k, 1]
-        if h > hmax:
-            hmax = h
-            kmax = k
-    if hmax <= 0.0 and n >= 3:
+    hmax, kmax = _max_edge_height(bx, by, verts, normals)
+    if hmax <= 0.0 and n >= 3:  # inside (or on) the core: the nearest edge line
         return (hmax, bx - hmax * normals[kmax, 0], by - hmax * normals[kmax, 1],
                 normals[kmax, 0], normals[kmax, 1], kmax)
-    best = 1e300
-    qx = 0.0
-    qy = 0.0
-    feat = kmax
-    for k in range(n):
-        x0 = verts[k, 0]
-        y0 = verts[k, 1]
-        if (bx - x0) * normals[k, 0] + (by - y0) * normals[k, 1] < 0.0:
-            continue  # the point is behind this edge: its closest point lies elsewhere
-        k1 = k + 1 if k + 1 < n else 0
-        ex = verts[k1, 0] - x0
-        ey = verts[k1, 1] - y0
-        t = ((bx - x0) * ex + (by - y0) * ey) / (ex * ex + ey * ey)
-        if t <= 0.0:
-            px = x0
-            py = y0
-            f = n + k
-        elif t >= 1.0:
-            px = verts[k1, 0]
-            py = verts[k1, 1]
-            f = n + k1
-        else:
-            px = x0 + t * ex
-            py = y0 + t * ey
-            f = k
-        d2 = (bx - px) * (bx - px) + (by - py) * (by - py)
-        if d2 < best:
-            best = d2
-            qx = px
-            qy = py
-            feat = f
-    d = math.sqrt(best)
-    if d > 0.0:
-        return d, qx, qy, (bx - qx) / d, (by - qy) / d, feat
-    return 0.0, qx, qy, normals[kmax, 0], normals[kmax, 1], feat
+    return _clamp_on_edge(bx, by, verts, normals, kmax)
 
 
 @nb.njit(inline="always", cache=True)
@@ -146,26 +154,21 @@ def polygon_within(dx, dy, cphi, sphi, verts, normals, core_radius, cut):
     """Whether a point at (dx, dy) from the COM (world, minimum image) is closer than ``cut``
     to the core polygon (for a neighbour build: cut = r_g + rounding + skin).
 
-    Bounding circle first (one multiply-add, rejects most grains), then the edge half-planes
-    (no square root), then the exact distance near the corners."""
+    Bounding circle first (rejects most grains of a bed at one multiply-add each), then the
+    edge half-planes (no square root), then the exact distance near the corners."""
     rc = core_radius + cut
     if dx * dx + dy * dy >= rc * rc:
         return False
     bx = cphi * dx + sphi * dy
     by = -sphi * dx + cphi * dy
-    n = verts.shape[0]
-    if n >= 3:
-        hmax = -1e300
-        for k in range(n):
-            h = (bx - verts[k, 0]) * normals[k, 0] + (by - verts[k, 1]) * normals[k, 1]
-            if h > hmax:
-                hmax = h
-        if hmax >= cut:
-            return False
-        if hmax <= 0.0:
-            return True
-    dist = core_closest(bx, by, verts, normals)[0]
-    return dist < cut
+    hmax, kmax = _max_edge_height(bx, by, verts, normals)
+    if hmax >= cut:
+        return False
+    if hmax <= 0.0 and verts.shape[0] >= 3:
+        return True
+    if verts.shape[0] == 1:
+        return core_closest(bx, by, verts, normals)[0] < cut
+    return _clamp_on_edge(bx, by, verts, normals, kmax)[0] < cut
 
 
 @nb.njit(inline="always", cache=True)

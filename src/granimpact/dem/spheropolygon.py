@@ -117,23 +117,36 @@ def spheropolygon_moments(v: np.ndarray, r: float) -> tuple[float, np.ndarray, f
 
 
 def _convex_ccw(v: np.ndarray, name: str) -> np.ndarray:
-    """Drop repeated points, orient counter-clockwise and check convexity."""
+    """Orient counter-clockwise, check convexity, and drop repeated and collinear points."""
+    return _convex_ccw_index(v, name)[0]
+
+
+def _convex_ccw_index(v: np.ndarray, name: str):
+    """`_convex_ccw` and the indices of the kept points in the (re-oriented) input."""
     v = np.asarray(v, float)
     if v.ndim != 2 or v.shape[1] != 2 or len(v) < 1 or not np.all(np.isfinite(v)):
         raise InputError(f"{name}: need finite (x, y) points in d, shape (n, 2) with n >= 1")
+    idx = np.arange(len(v))
     if len(v) >= 2:
         keep = np.hypot(*(np.roll(v, -1, axis=0) - v).T) > 1e-12 * max(np.ptp(v), 1e-300)
-        v = v[keep] if keep.any() else v[:1]
-    if len(v) >= 3:
+        v, idx = (v[keep], idx[keep]) if keep.any() else (v[:1], idx[:1])
+    if len(v) < 3:
+        return v, idx
+    def turning(v):  # sine of the turning angle at each vertex (edge before -> edge after)
         e = np.roll(v, -1, axis=0) - v
-        cross = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
-        tol = 1e-10 * np.max(np.abs(cross))
-        if np.all(cross <= tol):
-            v, cross = v[::-1].copy(), -cross
-        if not np.all(cross >= -tol) or np.max(cross) <= 0:
-            raise InputError(f"{name}: the polygon is not convex (or is degenerate); "
-                             "a convex polygon is required")
-    return v
+        e0 = np.roll(e, 1, axis=0)
+        return (e0[:, 0] * e[:, 1] - e0[:, 1] * e[:, 0]) / (np.hypot(*e0.T) * np.hypot(*e.T))
+
+    turn = turning(v)
+    if np.all(turn <= 1e-10):
+        v, idx = v[::-1].copy(), idx[::-1].copy()
+        turn = turning(v)
+    if np.any(turn < -1e-10) or np.count_nonzero(turn > 1e-10) < 3:
+        raise InputError(f"{name}: the polygon is not convex (or is degenerate); "
+                         "a convex polygon is required")
+    # a straight angle would tie two edges in the closest-point search: merge them
+    keep = turn > 1e-10
+    return v[keep], idx[keep]
 
 
 def inset(v: np.ndarray, r: float) -> np.ndarray:
@@ -306,12 +319,10 @@ class Spheropolygon:
         x, y = model_to_dem(pts[:, 0], pts[:, 1], Ls)
         # the model runs its bottom left to right (clockwise with z down): with y up that is
         # counter-clockwise, so edge k (v_k -> v_{k+1}) is the model edge that starts at v_k
-        v = np.stack([x, y], axis=1)
-        edge_reg = reg
-        v0 = v
-        v = _convex_ccw(v, "outline")
-        if v.shape != v0.shape or not np.array_equal(v, v0):
-            raise InputError("outline: degenerate polygonised outline; raise n_vertices")
+        v, idx = _convex_ccw_index(np.stack([x, y], axis=1), "outline")
+        if len(idx) > 1 and (np.diff(idx) < 0).sum() > 1:
+            raise InputError("outline: unexpected orientation of the polygonised outline")
+        edge_reg = reg[idx]  # a merged (collinear) edge keeps the label of its first part
         core = inset(v, r)
         if fit == "area":
             # scale the core by q about its centroid: q^2 A + q P r + pi r^2 = target area
