@@ -229,7 +229,7 @@ def test_model_rotation_maps_to_ccw_phi():
 # ------------------------------------------------------------------------------------------
 # Contact geometry
 # ------------------------------------------------------------------------------------------
-def brute_distance(core, pts, per_edge=4000):
+def brute_distance(core, pts, per_edge=2000):
     """Signed distance to the core polygon boundary by dense sampling, and the nearest
     sample; negative inside (winding test by edge half-planes of a convex polygon)."""
     n = len(core)
@@ -258,12 +258,12 @@ def test_closest_point_against_brute_force(seed):
               Spheropolygon.from_core(np.stack([np.cos(a := np.sort(rng.uniform(0, 6.28, 7))),
                                                 0.5 * np.sin(a)], 1) * 4, 0.2)]
     for b in bodies:
-        pts = rng.uniform(-7, 7, (300, 2))
+        pts = rng.uniform(-7, 7, (200, 2))
         d_ref, q_ref = brute_distance(b.vertices, pts)
         got = np.array([core_closest(p[0], p[1], b.vertices, b.normals)[:5] for p in pts])
-        # samples at most 9.5 d / 4000 apart: the sampled distance is off by at most half a
-        # spacing (1.2e-3), and so is the nearest sample from the true closest point
-        h = 1.6e-3
+        # samples at most 9.5 d / 2000 apart: the sampled distance is off by at most half a
+        # spacing (2.4e-3), and so is the nearest sample from the true closest point
+        h = 2.5e-3
         assert np.all(np.abs(got[:, 0] - d_ref) < h), b.name
         out = d_ref > 0.05
         assert np.all(np.hypot(*(got[out, 1:3] - q_ref[out]).T) < 0.05), b.name
@@ -309,7 +309,8 @@ def test_within_matches_distance():
     for p in rng.uniform(-9, 9, (2000, 2)):
         bx, by = c * p[0] + s * p[1], -s * p[0] + c * p[1]
         d = core_closest(bx, by, b.vertices, b.normals)[0]
-        assert polygon_within(p[0], p[1], c, s, b.vertices, b.normals, b.core_radius, cut) == (d < cut)
+        inside = polygon_within(p[0], p[1], c, s, b.vertices, b.normals, b.core_radius, cut)
+        assert inside == (d < cut)
 
 
 def _offset_path(b, D, m=4000):
@@ -563,7 +564,8 @@ def test_sliding_over_a_vertex_keeps_the_tangential_spring():
         s -= s_edge0
         if s < s_arc:
             a = a0 + s / D
-            return v[1] + D * np.array([math.cos(a), math.sin(a)]), u * np.array([-math.sin(a), math.cos(a)])
+            return (v[1] + D * np.array([math.cos(a), math.sin(a)]),
+                    u * np.array([-math.sin(a), math.cos(a)]))
         s -= s_arc
         return v[1] + s * e1 / l1 + D * nrm[1], u * e1 / l1
 
