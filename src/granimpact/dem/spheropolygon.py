@@ -326,8 +326,8 @@ class Spheropolygon:
         core = inset(v, r)
         if fit == "area":
             # scale the core by q about its centroid: q^2 A + q P r + pi r^2 = target area
-            ca, cp = spheropolygon_moments(core, 0.0)[0], _perimeter(core)
-            c = spheropolygon_moments(core, 0.0)[1]
+            ca, c, _ = spheropolygon_moments(core, 0.0)
+            cp = _perimeter(core)
             a0 = shape.area / Ls**2
             q = (-cp * r + math.sqrt((cp * r) ** 2 + 4 * ca * (a0 - math.pi * r * r))) / (2 * ca)
             core = c + q * (core - c)
