@@ -14,7 +14,7 @@ from granimpact.config import ContactConfig
 from granimpact.dem.contact import GRAIN, INTRUDER, WALL
 from granimpact.dem.simulation import Simulation
 from granimpact.dem.state import State
-from granimpact.io import lammps as lmpio
+from granimpact.interop import lammps as lmpio
 
 WIDTH = 20.0
 DT = 0.02

@@ -15,6 +15,7 @@ from granimpact.config import ContactConfig
 from granimpact.dem.collision import pair_survey
 from granimpact.dem.contact import GRAIN, WALL
 from granimpact.dem.simulation import Simulation
+from granimpact.dem.writers import Callback
 from granimpact.dem.state import State
 
 R_FLOOR = 1e6
@@ -64,7 +65,7 @@ def test_stuck_contact_oscillates_with_the_rotational_effective_mass():
         t.append(sim_.state.time)
         v.append(sim_.state.vel[1, 0])
 
-    sim.run(int(12.0 / dt), every=1, callback=rec)
+    sim.run(int(12.0 / dt), writers=[Callback(rec, 1)])
     t, v = np.array(t), np.array(v)
     v -= v.mean()  # the stuck disk also rolls on at a constant 2/3 of its initial speed
     up = np.flatnonzero((v[:-1] < 0) & (v[1:] >= 0))
@@ -138,7 +139,7 @@ def _column_energy_error(lever, dt):
         e.append(en["e_kin"] + en["e_pot"] + en["e_el"])
         assert len(sim_.contacts()["i"]) == 3  # persistent contacts
 
-    sim.run(int(round(30.0 / dt)), every=int(round(0.04 / dt)), callback=rec)
+    sim.run(int(round(30.0 / dt)), writers=[Callback(rec, int(round(0.04 / dt)))])
     dev = np.abs(np.array(e) - e[0])
     return dev
 

@@ -18,7 +18,8 @@ LAYERS = [
     {"errors", "units", "fileio", "kinds", "_util", "_version"},
     {"config"},
     {"io"},
-    {"models", "dem"},
+    {"models"},
+    {"dem"},   # the engine builds shaped intruders from the models' shapes
     {"analysis", "interop"},
     {"sweep", "photoelastic"},
     {"studies"},
@@ -27,7 +28,7 @@ LAYERS = [
 ]
 RANK = {name: k for k, layer in enumerate(LAYERS) for name in layer}
 #: pairs inside one layer that must not import each other
-FORBIDDEN = {("models", "dem"), ("dem", "models")}
+FORBIDDEN: set = set()
 
 
 def _top(module: str) -> str:

@@ -1,7 +1,7 @@
 """Spheropolygon intruders: mass properties, contact geometry and two-body collisions.
 
 References are independent of the code under test: textbook closed forms, the shape module
-(`models/shapes.py`, its own Green's-theorem quadrature), a shoelace quadrature of a densely
+(`models/collisional/shapes.py`, its own Green's-theorem quadrature), a shoelace quadrature of a densely
 sampled rounded outline, brute-force distances to a densely sampled boundary, and the analytic
 linear spring-dashpot collision.
 """
@@ -28,7 +28,7 @@ from granimpact.dem.spheropolygon import (
     rotation,
 )
 from granimpact.errors import InputError
-from granimpact.models import shapes as ms
+from granimpact.models.collisional import shapes as ms
 
 
 def shoelace(v):

@@ -10,7 +10,7 @@ Frame and units. Body frame with the origin at the centre of mass (COM), x to th
 (the mean grain mass), moments of inertia in m d^2. A body at orientation ``phi`` (rad,
 counter-clockwise) maps a body point b to world ``X + R(phi) b``.
 
-Conversion from the collisional model's frame (`granimpact.models.shapes`: metres, z depth
+Conversion from the collisional model's frame (`granimpact.models.collisional.shapes`: metres, z depth
 positive *down*, its own rotation sense) is :func:`model_to_dem`:
 ``(x, y) = (x_m, -z_m) / length_scale``. The model rotation by theta,
 ``(x, z) -> (x cos + z sin, -x sin + z cos)``, becomes ``(x, y) -> R(theta) (x, y)`` under this
@@ -285,7 +285,7 @@ class Spheropolygon:
     def from_shape(cls, shape, length_scale: float, rounding: float | None = None,
                    n_vertices: int = 64, fit: str = "area", mass: float | None = None,
                    areal_density: float | None = None) -> "Spheropolygon":
-        """The DEM body of a `granimpact.models.shapes` object (Circle, Ogive, Triangle,
+        """The DEM body of a `granimpact.models.collisional.shapes` object (Circle, Ogive, Triangle,
         ConvexPolygon, Profile), with ``length_scale`` metres per d.
 
         ``rounding`` (d): default the tip radius for a Triangle, else 0. Curved outlines are
@@ -295,7 +295,7 @@ class Spheropolygon:
         keeps the body inside the true outline. Straight outlines are exact. The core is
         always inset by the rounding, so rounding never grows the outline. Mass: ``mass`` (m),
         else ``areal_density`` (m/d^2, default the grains')."""
-        from ..models import shapes as ms
+        from ..models.collisional import shapes as ms
 
         Ls = _check_number("length_scale", length_scale)
         if fit not in ("area", "inscribed"):
@@ -309,7 +309,7 @@ class Spheropolygon:
             x, y = model_to_dem(shape.vertices[:, 0], shape.vertices[:, 1], Ls)
             return cls.polygon(np.stack([x, y], axis=1), r, name="polygon", **kw)
         if not isinstance(shape, ms.Shape):
-            raise InputError(f"shape: expected a models.shapes object, got {type(shape).__name__}")
+            raise InputError(f"shape: expected a granimpact.models.collisional.shapes object, got {type(shape).__name__}")
         if not shape.convex:
             raise InputError(f"shape: {shape.name} is not convex; a DEM body must be convex")
         nv = int(n_vertices)
