@@ -96,10 +96,29 @@ def test_g2_per_grain_feeds_spacetime(film, tmp_path):
     assert np.isfinite(st.field).any()
 
 
-def test_closed_loop_quick_passes():  # about 10 s: a 200-grain bed and 135 frames
-    from granimpact.photoelastic.closed_loop import run_closed_loop
+def test_closed_loop_quick_passes(tmp_path):  # about 10 s: a 200-grain bed and 135 frames
+    """The quick closed loop, run as users run it: `granimpact reproduce photoelastic --quick`."""
+    from granimpact.studies.registry import reproduce
 
-    res = run_closed_loop(quick=True)
-    assert res.passed, res.report
-    assert {c.name for c in res.checks} >= {"signal-force correlation", "z rms tracked vs true [px]"}
-    assert "PASS" in res.report
+    summary = reproduce("photoelastic", tmp_path / "pe", quick=True)
+    report = (tmp_path / "pe" / "report.txt").read_text()
+    assert summary["all_passed"], report
+    assert {c["name"] for c in summary["checks"]} >= {"signal-force correlation",
+                                                      "z rms tracked vs true [px]"}
+    assert summary["failed"] == 0 and (tmp_path / "pe" / "closed_loop.png").exists()
+    # each check's own line in the report says PASS (a FAIL line would name the check)
+    for c in summary["checks"]:
+        line = next(ln for ln in report.splitlines() if ln.startswith(c["name"]))
+        assert line.rstrip().endswith("PASS"), line
+
+
+@pytest.mark.parametrize("option", ["repeats", "vary", "scheduler", "workers", "cache_dir"])
+def test_photoelastic_study_refuses_sweep_options(option, tmp_path):
+    from granimpact.errors import InputError
+    from granimpact.studies.registry import reproduce
+
+    value = {"repeats": 2, "vary": "x", "scheduler": "tcp://x:1", "workers": 2,
+             "cache_dir": tmp_path}[option]
+    with pytest.raises(InputError, match=option.replace("_", "-")):
+        reproduce("photoelastic", tmp_path / "pe", quick=True, **{option: value})
+    assert not (tmp_path / "pe").exists()  # refused before anything ran

@@ -233,8 +233,9 @@ def register(app: typer.Typer) -> None:
         cache: Optional[Path] = Opt(None, help="bed cache folder"),
         as_json: bool = Opt(False, "--json", help=JSON_HELP),
     ):
-        """The main job in one command: a bed, an impact at v0 = 0.7 d/tau_c, and plots of
-        z(t) and of the bed coloured by force magnitude, written to --out."""
+        """The main job in one command: a bed, an impact at v0 = 0.7 d/tau_c, plots of z(t)
+        and of the bed coloured by force magnitude, and a photoelastic movie of the impact
+        (photoelastic.mp4, one frame per 5 tau_c snapshot), written to --out."""
         from ..dem.impact import run_impact
         from ..io.runfile import load_run
         from .._util.plotting import plot_depth, plot_grains, save
@@ -263,9 +264,15 @@ def register(app: typer.Typer) -> None:
         fig = plot_grains(snap.pos, snap.radius, snap.kind, snap.load, width=snap.width)
         fig.axes[0].set_title(f"force magnitude at t = {snap.t:.0f} τc")
         written += save(fig, out / "forces", ("png", "pdf"))
+        # the same impact as a dark-field photoelastic movie (one frame per snapshot)
+        from ..photoelastic.movie import render_run
+
+        film = render_run(path, None, movie=out / "photoelastic.mp4", fps=10.0, px_per_d=8.0,
+                          frames=False)
         s = {k: res.summary[k] for k in ("z_stop", "t_stop", "z_max", "z_final", "steps",
                                          "particles", "wall_s", "particle_steps_per_s")}
         s.update({"out": str(out), "run_file": str(path), "plots": [str(p) for p in written],
+                  "movie": film["movie"],
                   "surface_height": bed.stats["surface_height"],
                   "packing_fraction": bed.stats["packing_fraction"]})
         emit(s, as_json, "demo")

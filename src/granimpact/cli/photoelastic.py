@@ -79,89 +79,21 @@ def render_cmd(
     as_json: bool = Opt(False, "--json", help=JSON_HELP),
 ):
     """Render every snapshot of a run file as a synthetic photoelastic frame (and an MP4)."""
-    import time
-
-    import numpy as np
-
     from ..errors import InputError
-    from ..photoelastic._runs import load_run
-    from ..photoelastic.frames import Calibration, write_frame
-    from ..photoelastic.render import render_snapshot, view_for
-    from ..units import UnitSystem
+    from ..photoelastic.movie import render_run
 
     if fmt not in ("png", "tif"):
         raise InputError(f"--format: must be png or tif, got {fmt!r}")
     if not fps > 0:
         raise InputError(f"--fps: must be > 0, got {fps}")
-    optics = _optics(f_sigma, field, noise, blur, base, gap_level, light, gradient, seed)
-    r = load_run(run)
-    ref = UnitSystem(d=float(r.units["d_m"]), k_n=float(r.units["k_n"]), g=float(r.units["g_m_s2"]),
-                     grain_mass=float(r.units["grain_mass_kg"]))
     if d is not None and not d > 0:
         raise InputError(f"--d: must be > 0 m, got {d}")
-    units = ref if d is None else UnitSystem(d=d, k_n=ref.k_n, g=ref.g,
-                                             grain_mass=ref.grain_mass * (d / ref.d) ** 2)
-    times = np.asarray(r.snapshot_times)
-    if times.size < 2:
-        raise InputError(f"run: {run} has {times.size} snapshot(s); rerun with a smaller --snapshot-every")
-    step = float(np.median(np.diff(times)))
-    keep = np.concatenate([[True], np.abs(np.diff(times) - step) < 1e-6 * max(step, 1)])
-    idx = np.flatnonzero(np.cumprod(keep).astype(bool))       # the evenly spaced ones
-    first = r.snapshot(int(idx[0]))
-    ii = first.intruder_index
-    view = view_for(first, units, px_per_d, y_max=float(first.pos[ii, 1] + r.radius[ii]) if ii >= 0 else None)
-    frames_dir = out / "frames"
-    s = r.series
-    rows, t_render = [], 0.0
-    writer = None
-    if movie is not None:
-        import imageio.v2 as iio2
-
-        from ..fileio import atomic_path
-
-        movie_ctx = atomic_path(movie, suffix=movie.suffix or ".mp4")
-        movie_tmp = movie_ctx.__enter__()
-        writer = iio2.get_writer(movie_tmp, fps=fps, codec="libx264", quality=8, macro_block_size=2,
-                                 format="FFMPEG")
-    try:
-        with _progress("rendering", len(idx), not as_json) as prog:
-            task = prog.add_task("frames", total=len(idx))
-            for n, k in enumerate(idx):
-                snap = r.snapshot(int(k))
-                t0 = time.perf_counter()
-                fr = render_snapshot(snap, units, optics, view, n)
-                t_render += time.perf_counter() - t0
-                write_frame(frames_dir / f"frame_{n:05d}.{fmt}", fr.image)
-                if writer is not None:
-                    img8 = np.round(fr.image * 255).astype(np.uint8)
-                    writer.append_data(np.pad(img8, ((0, img8.shape[0] % 2), (0, img8.shape[1] % 2))))
-                col, row = view.to_pixel(snap.pos[ii, 0] * units.d, snap.pos[ii, 1] * units.d)
-                rows.append((snap.t * units.tau_c, float(col), float(row),
-                             float(np.interp(snap.t, s["t"], s["z"])) * units.d,
-                             float(np.interp(snap.t, s["t"], s["fy"])) * units.force))
-                prog.update(task, advance=1)
-    except BaseException as exc:
-        if writer is not None:
-            writer.close()
-            movie_ctx.__exit__(type(exc), exc, None)
-        raise
-    if writer is not None:
-        writer.close()
-        movie_ctx.__exit__(None, None, None)
-    import pandas as pd
-
-    from ..fileio import atomic_path
-
-    y_low0 = (float(np.interp(0.0, s["t"], s["y"])) - float(r.radius[ii])) * units.d
-    cal = Calibration(pixel_size=view.pixel, frame_rate=1.0 / (step * units.tau_c), t0=float(rows[0][0]),
-                      surface_row=float(view.to_pixel(0.0, y_low0)[1]))
-    cal.save(out / "calibration.json")
-    with atomic_path(out / "truth.csv") as tmp:
-        pd.DataFrame(rows, columns=["t", "col", "row", "z", "force"]).to_csv(tmp, index=False, float_format="%.10g")
-    summary = {"frames": len(idx), "shape": list(view.shape), "pixel_size_m": view.pixel,
-               "frame_rate_hz": cal.frame_rate, "intruder_radius_px": float(r.radius[ii]) * px_per_d,
-               "render_s_per_frame": t_render / len(idx), "out": str(out),
-               "movie": str(movie) if movie else None, "optics": optics.as_dict()}
+    optics = _optics(f_sigma, field, noise, blur, base, gap_level, light, gradient, seed)
+    with _progress("rendering", 0, not as_json) as prog:
+        task = prog.add_task("frames", total=None)
+        summary = render_run(run, out, movie=movie, fps=fps, px_per_d=px_per_d, d=d, fmt=fmt,
+                             optics=optics,
+                             progress=lambda n, total: prog.update(task, completed=n, total=total))
     emit(summary, as_json, "photoelastic render")
 
 

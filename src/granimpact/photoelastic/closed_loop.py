@@ -103,11 +103,12 @@ class ClosedLoopResult:
         return "\n".join(lines)
 
     def plot(self) -> dict:
-        import matplotlib.pyplot as plt
+        from .._util.plotting import new_figure
 
         d = self.data
         figs = {}
-        fig, ax = plt.subplots(2, 1, figsize=(6, 6), sharex=True)
+        fig = new_figure((6, 6))
+        ax = fig.subplots(2, 1, sharex=True)
         ax[0].plot(d["t"] * 1e3, d["z_true"] * 1e3, "k-", label="simulation")
         ax[0].plot(d["t"] * 1e3, d["track"].z * 1e3, "r.", ms=3, label="tracked from frames")
         ax[0].set_ylabel("z [mm]")
@@ -119,7 +120,8 @@ class ClosedLoopResult:
         ax[1].set_ylabel("F [N]")
         ax[1].legend()
         figs["closed_loop"] = fig
-        fig2, a2 = plt.subplots(figsize=(4, 4))
+        fig2 = new_figure((4, 4))
+        a2 = fig2.add_subplot()
         a2.imshow(d["frame_max"], cmap="gray", vmin=0, vmax=1)
         a2.set_title("most loaded frame")
         a2.axis("off")

@@ -88,9 +88,10 @@ class IntensitySignal:
         return pd.DataFrame(cols)
 
     def plot(self, ax=None):
-        import matplotlib.pyplot as plt
+        from .._util.plotting import new_axes
 
-        fig, a = plt.subplots() if ax is None else (ax.figure, ax)
+        a = new_axes() if ax is None else ax
+        fig = a.figure
         for k in self.raw:
             a.plot(self.t, self.raw[k], lw=0.5, alpha=0.5)
             a.plot(self.t, self.filtered[k], lw=1.5, label=k)

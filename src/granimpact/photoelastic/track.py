@@ -224,9 +224,13 @@ class Track:
         return from_arrays(self.t, self.z, mass=mass, g=g, units="SI", label=label)
 
     def plot(self, ax=None):
-        import matplotlib.pyplot as plt
+        from .._util.plotting import new_figure
 
-        fig, axs = plt.subplots(3, 1, sharex=True, figsize=(6, 6)) if ax is None else (ax[0].figure, ax)
+        if ax is None:
+            fig = new_figure((6, 6))
+            axs = fig.subplots(3, 1, sharex=True)
+        else:
+            fig, axs = ax[0].figure, ax
         for a_, y, e, lab in ((axs[0], self.z, self.z_err, "z [m]"), (axs[1], self.v, self.v_err, "v [m/s]"),
                               (axs[2], self.a, self.a_err, "a [m/s$^2$]")):
             a_.plot(self.t, y, lw=1)
