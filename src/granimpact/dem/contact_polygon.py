@@ -44,7 +44,7 @@ import math
 
 import numba as nb
 
-from .neighbors import min_image
+from .periodic import min_image
 
 
 @nb.njit(inline="always", cache=True)

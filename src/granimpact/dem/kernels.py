@@ -6,20 +6,73 @@ One time step of velocity Verlet is three passes:
    lever-arm torque shift), springs updated in place;
 3. `sum_kick`: each body sums its own slots and its reverse slots in a fixed order, then
    v += a dt/2. No atomics, so results do not depend on thread scheduling.
+
+A pair with a shaped body (spheropolygon, ``shape_of >= 0``) takes its overlap, normal and
+lever arms from `contact_polygon` and then runs the same `contact_force` on them; its slot
+carries each member's torque explicitly (the moment of the normal force about the body's
+centre of mass is not zero there). Disk pairs keep the disk-only arithmetic.
 """
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
-from .contact import WALL, contact_force
+from .contact import P_LEVER, WALL, contact_force
+from .contact_polygon import contact_velocity, pair_loads, polygon_contact
 from .neighbors import min_image
+
+#: a grain centre inside the core (far past the health limit) is pushed out along n from here
+MIN_CORE_DISTANCE = 1e-9  # d
+
+
+@nb.njit(inline="always", cache=True)
+def shaped_geometry(g, b, pos, radius, theta, shape_of, vstart, verts, normals, rounding, width,
+                    c_shift):
+    """`polygon_contact` of disk g with shaped body b (see `contact_polygon`)."""
+    sid = shape_of[b]
+    v = verts[vstart[sid]:vstart[sid + 1]]
+    nv = normals[vstart[sid]:vstart[sid + 1]]
+    th = theta[b]
+    return polygon_contact(min_image(pos[g, 0] - pos[b, 0], width), pos[g, 1] - pos[b, 1],
+                           radius[g], math.cos(th), math.sin(th), v, nv, rounding[sid], c_shift)
+
+
+@nb.njit(inline="always", cache=True, fastmath={"contract"})
+def shaped_pair(g, b, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, verts, normals,
+                rounding, sx, sy, dt, prm, width):
+    """One contact of disk g with shaped body b through `contact_force`.
+
+    The law gets the polygon's overlap and normal as a disk pair of radii (r_g, rounding) at
+    centre distance dist (the grain's distance from the core), and the relative velocity of
+    the two contact points with zero spins, so it runs unchanged. Returns (hit, F on g, fn,
+    ft, spring, energy, torque on g, torque on b, feature)."""
+    c_shift = 0.5 if prm[P_LEVER] != 0.0 else 0.0
+    x, dist, nx, ny, lx, ly, ax, ay, feat = shaped_geometry(
+        g, b, pos, radius, theta, shape_of, vstart, verts, normals, rounding, width, c_shift)
+    if x <= 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1
+    if c_shift == 0.0:  # radius lever arm: the grain's arm is its radius
+        ax = -radius[g] * nx
+        ay = -radius[g] * ny
+    cvx, cvy, vn, vt = contact_velocity(vel[g, 0], vel[g, 1], omega[g], ax, ay, vel[b, 0],
+                                        vel[b, 1], omega[b], lx, ly, nx, ny)
+    d = max(dist, MIN_CORE_DISTANCE)
+    sid = shape_of[b]
+    hit, fx, fy, fn, ft, sx, sy, en, _ = contact_force(
+        d * nx, d * ny, radius[g], rounding[sid], cvx, cvy, 0.0, 0.0, m_eff, sx, sy, dt, prm)
+    if not hit:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1
+    fgx, fgy, fbx, fby, tg, tb = pair_loads(nx, ny, fn, ft, lx, ly, ax, ay)
+    return True, fgx, fgy, fn, ft, sx, sy, en, tg, tb, feat
 
 
 @nb.njit(parallel=True, cache=True, fastmath={"contract"})
 def pair_forces(pos, vel, omega, radius, inv_mass, kind, start, pj, spring, fpair, epair,
-                params, width, dt, want_energy):
+                params, width, dt, want_energy, theta, shape_of, vstart, verts, normals,
+                rounding):
     n = pos.shape[0]
     for i in nb.prange(n):
         xi = pos[i, 0]
@@ -32,6 +85,11 @@ def pair_forces(pos, vel, omega, radius, inv_mass, kind, start, pj, spring, fpai
         ki = kind[i]
         for p in range(start[i], start[i + 1]):
             j = pj[p]
+            if shape_of[i] >= 0 or shape_of[j] >= 0:
+                _shaped_slot(i, j, p, pos, vel, omega, radius, theta, inv_mass, kind, spring,
+                             fpair, epair, params, width, dt, want_energy, shape_of, vstart,
+                             verts, normals, rounding)
+                continue
             dx = min_image(xi - pos[j, 0], width)
             dy = yi - pos[j, 1]
             m_eff = 1.0 / (imi + inv_mass[j])
@@ -49,6 +107,50 @@ def pair_forces(pos, vel, omega, radius, inv_mass, kind, start, pj, spring, fpai
                 epair[p] = en
 
 
+@nb.njit(inline="always", cache=True, fastmath={"contract"})
+def _shaped_slot(i, j, p, pos, vel, omega, radius, theta, inv_mass, kind, spring, fpair, epair,
+                 params, width, dt, want_energy, shape_of, vstart, verts, normals, rounding):
+    """Pair slot p = (i, j) with a shaped member; pairs of two shaped bodies do not interact."""
+    m_eff = 1.0 / (inv_mass[i] + inv_mass[j])
+    prm = params[kind[i], kind[j]]
+    hit = False
+    g_first = shape_of[i] < 0
+    # two calls rather than a swap of i and j: the parallel loop's index may be unsigned, and
+    # unifying it with a signed index would make a float
+    if g_first:
+        hit, fx, fy, fn, ft, sx, sy, en, tg, tb, feat = shaped_pair(
+            i, j, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, verts, normals,
+            rounding, spring[p, 0], spring[p, 1], dt, prm, width)
+    elif shape_of[j] < 0:
+        hit, fx, fy, fn, ft, sx, sy, en, tg, tb, feat = shaped_pair(
+            j, i, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, verts, normals,
+            rounding, spring[p, 0], spring[p, 1], dt, prm, width)
+    else:
+        fx = fy = fn = ft = sx = sy = en = tg = tb = 0.0
+        feat = -1
+    if not hit:
+        for c in range(8):
+            fpair[p, c] = 0.0
+        spring[p, 0] = 0.0
+        spring[p, 1] = 0.0
+        if want_energy:
+            epair[p] = 0.0
+        return
+    sgn = 1.0 if g_first else -1.0  # fpair holds the force on the first member i
+    fpair[p, 0] = sgn * fx
+    fpair[p, 1] = sgn * fy
+    fpair[p, 2] = fn  # along n from the shaped body to the grain, on the grain
+    fpair[p, 3] = ft
+    fpair[p, 4] = 0.0
+    fpair[p, 5] = tg if g_first else tb
+    fpair[p, 6] = tb if g_first else tg
+    fpair[p, 7] = feat + 1.0
+    spring[p, 0] = sx
+    spring[p, 1] = sy
+    if want_energy:
+        epair[p] = en
+
+
 @nb.njit(parallel=True, cache=True)
 def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev, fpair,
              force, torque, gravity, drag, half_dt):
@@ -58,20 +160,32 @@ def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev
         fy = 0.0
         tq = 0.0
         shift = 0.0
+        tqx = 0.0  # explicit torques of pairs with a shaped body
+        shaped = False
         for p in range(start[i], start[i + 1]):
             fx += fpair[p, 0]
             fy += fpair[p, 1]
-            tq += fpair[p, 3]
-            shift += fpair[p, 4]
+            if fpair[p, 7] != 0.0:
+                tqx += fpair[p, 5]
+                shaped = True
+            else:
+                tq += fpair[p, 3]
+                shift += fpair[p, 4]
         for q in range(rstart[i], rstart[i + 1]):
             p = rev[q]
             fx -= fpair[p, 0]
             fy -= fpair[p, 1]
-            tq += fpair[p, 3]
-            shift += fpair[p, 4]
+            if fpair[p, 7] != 0.0:
+                tqx += fpair[p, 6]
+                shaped = True
+            else:
+                tq += fpair[p, 3]
+                shift += fpair[p, 4]
         # torque -(r_i - x/2) ft summed as -r_i sum(ft) + sum(x ft / 2); the shift is 0 with
         # the radius lever arm
         tq = tq * -radius[i] + shift
+        if shaped:
+            tq += tqx
         force[i, 0] = fx
         force[i, 1] = fy
         torque[i] = tq
@@ -85,9 +199,12 @@ def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev
 
 @nb.njit(parallel=True, cache=True)
 def kick_drift(pos, vel, omega, theta, inv_mass, inv_inertia, kind, force, torque, gravity,
-               drag, dt, width, pos_at_build, is_big, thr2, thr2_big):
+               drag, dt, width, pos_at_build, is_big, thr2, thr2_big, shape_of, radius,
+               theta_at_build, fix_x, fix_rot):
     """Half kick and drift; returns how many bodies moved further than their rebuild limit
-    since the last neighbour build (sqrt(thr2), or sqrt(thr2_big) for large bodies)."""
+    since the last neighbour build (sqrt(thr2), or sqrt(thr2_big) for large bodies; a shaped
+    body's surface moves up to |dx| + R_bound |dtheta|). ``fix_x`` / ``fix_rot`` (per body,
+    bool) hold vx / omega at their values (constraints of a shaped intruder)."""
     n = pos.shape[0]
     half_dt = 0.5 * dt
     moved = 0
@@ -98,6 +215,10 @@ def kick_drift(pos, vel, omega, theta, inv_mass, inv_inertia, kind, force, torqu
         vx = vel[i, 0] + half_dt * (force[i, 0] * im - drag * vel[i, 0])
         vy = vel[i, 1] + half_dt * (force[i, 1] * im - gravity - drag * vel[i, 1])
         w = omega[i] + half_dt * (torque[i] * inv_inertia[i] - drag * omega[i])
+        if fix_x[i]:
+            vx = vel[i, 0]
+        if fix_rot[i]:
+            w = omega[i]
         vel[i, 0] = vx
         vel[i, 1] = vy
         omega[i] = w
@@ -112,7 +233,11 @@ def kick_drift(pos, vel, omega, theta, inv_mass, inv_inertia, kind, force, torqu
         ddx = min_image(x - pos_at_build[i, 0], width)
         ddy = pos[i, 1] - pos_at_build[i, 1]
         lim = thr2_big if is_big[i] else thr2
-        if ddx * ddx + ddy * ddy > lim:
+        if shape_of[i] >= 0:
+            reach = math.sqrt(ddx * ddx + ddy * ddy) + radius[i] * abs(theta[i] - theta_at_build[i])
+            if reach * reach > lim:
+                moved += 1
+        elif ddx * ddx + ddy * ddy > lim:
             moved += 1
     return moved
 
@@ -136,8 +261,10 @@ def energies(pos, vel, omega, mass, inv_inertia, kind, gravity, epair):
 
 
 @nb.njit(cache=True)
-def max_overlap_ratio(pos, radius, start, pj, width):
-    """Largest overlap divided by the smaller diameter of the pair, and a NaN flag."""
+def max_overlap_ratio(pos, radius, start, pj, width, theta, shape_of, vstart, verts, normals,
+                      rounding):
+    """Largest overlap divided by the smaller diameter of the pair (a grain's diameter for a
+    pair with a shaped body, whose overlap is measured from its surface), and a NaN flag."""
     worst = 0.0
     bad = False
     n = pos.shape[0]
@@ -146,6 +273,16 @@ def max_overlap_ratio(pos, radius, start, pj, width):
             bad = True
         for p in range(start[i], start[i + 1]):
             j = pj[p]
+            if shape_of[i] >= 0 or shape_of[j] >= 0:
+                if shape_of[i] >= 0 and shape_of[j] >= 0:
+                    continue
+                g, b = (j, i) if shape_of[i] >= 0 else (i, j)
+                x = shaped_geometry(g, b, pos, radius, theta, shape_of, vstart, verts, normals,
+                                    rounding, width, 0.5)[0]
+                d = 2.0 * radius[g]
+                if x / d > worst:
+                    worst = x / d
+                continue
             dx = min_image(pos[i, 0] - pos[j, 0], width)
             dy = pos[i, 1] - pos[j, 1]
             x = radius[i] + radius[j] - np.sqrt(dx * dx + dy * dy)
@@ -153,3 +290,46 @@ def max_overlap_ratio(pos, radius, start, pj, width):
             if x / d > worst:
                 worst = x / d
     return worst, bad
+
+
+@nb.njit(cache=True)
+def shaped_pairs_geometry(pi, pj, pos, radius, theta, width, shape_of, vstart, verts, normals,
+                          rounding):
+    """Per pair (pi[k], pj[k]) with one shaped member: overlap (d), unit normal from the
+    shaped body to the disk, contact point midway in the overlap (world, d) and feature id."""
+    out = np.zeros((pi.shape[0], 6))
+    for k in range(pi.shape[0]):
+        i = pi[k]
+        j = pj[k]
+        if shape_of[i] >= 0 and shape_of[j] >= 0:
+            out[k, 0] = -1.0
+            out[k, 5] = -1.0
+            continue
+        g, b = (j, i) if shape_of[i] >= 0 else (i, j)
+        x, dist, nx, ny, lx, ly, ax, ay, feat = shaped_geometry(
+            g, b, pos, radius, theta, shape_of, vstart, verts, normals, rounding, width, 0.5)
+        out[k, 0] = x
+        out[k, 1] = nx
+        out[k, 2] = ny
+        out[k, 3] = pos[b, 0] + lx
+        out[k, 4] = pos[b, 1] + ly
+        out[k, 5] = feat
+    return out
+
+
+@nb.njit(cache=True)
+def region_forces(b, start, rstart, rev, fpair, feature_region, n_regions):
+    """Contact force on shaped body b summed by the region of each contact's feature."""
+    out = np.zeros((n_regions, 2))
+    for p in range(start[b], start[b + 1]):
+        if fpair[p, 7] != 0.0:
+            r = feature_region[int(fpair[p, 7]) - 1]
+            out[r, 0] += fpair[p, 0]
+            out[r, 1] += fpair[p, 1]
+    for q in range(rstart[b], rstart[b + 1]):
+        p = rev[q]
+        if fpair[p, 7] != 0.0:
+            r = feature_region[int(fpair[p, 7]) - 1]
+            out[r, 0] -= fpair[p, 0]
+            out[r, 1] -= fpair[p, 1]
+    return out

@@ -1,7 +1,8 @@
 """Neighbour search: a cell list for grains and wall particles, brute force for large bodies.
 
 Builds the half `ContactList` (pairs i < j within r_i + r_j + skin; a larger skin for pairs
-with a large body such as the intruder) and carries each pair's tangential spring over from the
+with a large body such as the intruder; a shaped body's bounding circle is refined by its
+polygon distance, `contact_polygon.polygon_within`) and carries each pair's tangential spring over from the
 previous list by partner id, so contact history survives every rebuild.
 """
 
@@ -13,17 +14,9 @@ import numba as nb
 import numpy as np
 
 from .contact import WALL
+from .contact_polygon import polygon_within
+from .periodic import min_image
 from .state import ContactList
-
-
-@nb.njit(inline="always", cache=True)
-def min_image(dx, width):
-    half = 0.5 * width
-    if dx > half:
-        dx -= width
-    elif dx < -half:
-        dx += width
-    return dx
 
 
 @nb.njit(inline="always", cache=True)
@@ -35,9 +28,43 @@ def _within(pos, radius, i, m, width, skin):
     return dx * dx + dy * dy < cut * cut
 
 
+@nb.njit(inline="always", cache=True)
+def _within_big(pos, radius, i, m, width, skin_big, theta, shape_of, vstart, verts, normals,
+                rounding, core_radius):
+    """`_within` with the large skin; for a shaped member the polygon distance decides (two
+    shaped bodies never interact)."""
+    if not _within(pos, radius, i, m, width, skin_big):
+        return False
+    if shape_of[i] < 0 and shape_of[m] < 0:
+        return True
+    if shape_of[i] >= 0 and shape_of[m] >= 0:
+        return False
+    # two calls rather than a swap: the parallel loop's index may be unsigned, and unifying it
+    # with a signed index would make a float
+    if shape_of[i] >= 0:
+        return _polygon_cut(i, m, pos, radius, width, skin_big, theta, shape_of, vstart, verts,
+                            normals, rounding, core_radius)
+    return _polygon_cut(m, i, pos, radius, width, skin_big, theta, shape_of, vstart, verts,
+                        normals, rounding, core_radius)
+
+
+@nb.njit(inline="always", cache=True)
+def _polygon_cut(body, disk, pos, radius, width, skin_big, theta, shape_of, vstart, verts,
+                 normals, rounding, core_radius):
+    sid = shape_of[body]
+    th = theta[body]
+    v0 = vstart[sid]
+    v1 = vstart[sid + 1]
+    return polygon_within(min_image(pos[disk, 0] - pos[body, 0], width),
+                          pos[disk, 1] - pos[body, 1], math.cos(th), math.sin(th),
+                          verts[v0:v1], normals[v0:v1], core_radius[sid],
+                          radius[disk] + rounding[sid] + skin_big)
+
+
 @nb.njit(cache=True)
 def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cell_items,
-              ncx, ncy, xoffs, skin, skin_big, out, o):
+              ncx, ncy, xoffs, skin, skin_big, out, o, theta, shape_of, vstart, verts, normals,
+              rounding, core_radius):
     """Count the partners j > i of body i and write the first len(out) - o of them into out.
     Wall-wall pairs never interact and are left out."""
     cap = out.shape[0] - o
@@ -45,7 +72,9 @@ def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, ce
     wall_i = kind[i] == WALL
     if is_big[i]:
         for m in range(i + 1, pos.shape[0]):
-            if not (wall_i and kind[m] == WALL) and _within(pos, radius, i, m, width, skin_big):
+            if not (wall_i and kind[m] == WALL) and \
+                    _within_big(pos, radius, i, m, width, skin_big, theta, shape_of, vstart,
+                                verts, normals, rounding, core_radius):
                 if c < cap:
                     out[o + c] = m
                 c += 1
@@ -67,7 +96,8 @@ def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, ce
                         out[o + c] = m
                     c += 1
     for b in bigs:
-        if b > i and _within(pos, radius, i, b, width, skin_big):
+        if b > i and _within_big(pos, radius, i, b, width, skin_big, theta, shape_of, vstart,
+                                 verts, normals, rounding, core_radius):
             if c < cap:
                 out[o + c] = b
             c += 1
@@ -79,7 +109,8 @@ ROW_BUFFER = 24  # partners kept per row in the single-pass build; longer rows u
 
 @nb.njit(parallel=True, cache=True)
 def _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cell_items,
-                ncx, ncy, xoffs, skin, skin_big):
+                ncx, ncy, xoffs, skin, skin_big, theta, shape_of, vstart, verts, normals,
+                rounding, core_radius):
     n = pos.shape[0]
     counts = np.zeros(n, np.int64)
     buf = np.empty((n, ROW_BUFFER), np.int32)
@@ -88,11 +119,13 @@ def _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cel
         if is_big[i]:
             counts[i] = _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of,
                                   cell_start, cell_items, ncx, ncy, xoffs, skin, skin_big,
-                                  dummy, 0)
+                                  dummy, 0, theta, shape_of, vstart, verts, normals, rounding,
+                                  core_radius)
         else:
             counts[i] = _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of,
                                   cell_start, cell_items, ncx, ncy, xoffs, skin, skin_big,
-                                  buf[i], 0)
+                                  buf[i], 0, theta, shape_of, vstart, verts, normals, rounding,
+                                  core_radius)
     start = np.zeros(n + 1, np.int64)
     for i in range(n):
         start[i + 1] = start[i] + counts[i]
@@ -105,7 +138,8 @@ def _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cel
                 pj[o + a] = buf[i, a]
         else:  # long row: scan again straight into place
             _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
-                      cell_items, ncx, ncy, xoffs, skin, skin_big, pj, o)
+                      cell_items, ncx, ncy, xoffs, skin, skin_big, pj, o, theta, shape_of, vstart, verts,
+                      normals, rounding, core_radius)
         # insertion sort of the row: partner order fixes the summation order
         for a in range(o + 1, o + c):
             v = pj[a]
@@ -202,14 +236,18 @@ class NeighborSearch:
             ymin = ymax = 0.0
         ncy = int((ymax - ymin) // cs) + 1
         cell_of, cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
+        t = state.shape_table()
         start, pj = _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
-                                items, ncx, ncy, xoffs, self.skin, self.skin_big)
+                                items, ncx, ncy, xoffs, self.skin, self.skin_big, state.theta,
+                                state.shape_id, t.vstart, t.verts, t.normals, t.rounding,
+                                t.core_radius)
         if old is not None and len(old.start) == n + 1:
             spring = _carry_springs(start, pj, old.start, old.j, old.spring)
             builds = old.builds + 1
         else:
             spring = np.zeros((len(pj), 2))
             builds = 1
-        fpair = np.zeros((len(pj), 5))  # recomputed by the force pass before any use
+        fpair = np.zeros((len(pj), 8))  # recomputed by the force pass before any use
         rstart, rev = _reverse(start, pj, n)
-        return ContactList(start, pj, spring, fpair, rstart, rev, pos.copy(), builds)
+        return ContactList(start, pj, spring, fpair, rstart, rev, pos.copy(), builds,
+                           state.theta.copy())

@@ -71,7 +71,15 @@ class Simulation:
         s = self.state
         self.inv_mass = s.inv_mass
         self.inv_inertia = s.inv_inertia
-        self.is_big = s.radius > self.search.big_radius
+        self.is_big = (s.radius > self.search.big_radius) | (s.shape_id >= 0)
+        t = s.shape_table()
+        self._shape_args = (s.shape_id, t.vstart, t.verts, t.normals, t.rounding)
+        self.region_of = t.region
+        for name in ("fix_x", "fix_rot"):
+            old = getattr(self, name, np.zeros(0, bool))
+            new = np.zeros(s.n, bool)
+            new[: min(len(old), s.n)] = old[: s.n]
+            setattr(self, name, new)
         self.clist = self.search.build(s, self.clist if self.clist is not None and
                                        len(self.clist.start) == s.n + 1 else None)
         self.epair = np.zeros(self.clist.n_pairs)
@@ -86,7 +94,8 @@ class Simulation:
         s, c = self.state, self.clist
         kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.inv_mass, s.kind, c.start,
                             c.j, c.spring, c.fpair, self.epair, self.table.params, s.width,
-                            self.dt if spring_dt is None else spring_dt, want_energy)
+                            self.dt if spring_dt is None else spring_dt, want_energy, s.theta,
+                            *self._shape_args)
         kernels.sum_kick(s.vel, s.omega, s.radius, self.inv_mass, self.inv_inertia, s.kind,
                          c.start, c.rstart, c.rev, c.fpair, s.force, s.torque, self.gravity,
                          self.drag, half_dt)
@@ -95,6 +104,12 @@ class Simulation:
         if self.rebuild_every:
             return self.steps % self.rebuild_every == 0
         return moved > 0
+
+    def constrain(self, index: int, fixed_x: bool = False, fixed_rotation: bool = False) -> None:
+        """Hold body ``index``'s x velocity and/or angular velocity at their current values
+        (e.g. a shaped intruder dropped straight, or kept from rotating)."""
+        self.fix_x[index] = bool(fixed_x)
+        self.fix_rot[index] = bool(fixed_rotation)
 
     def set_contact(self, contact: ContactConfig) -> None:
         """Use the contact law of ``contact`` from the next step on (e.g. a bed settled with
@@ -122,7 +137,9 @@ class Simulation:
             moved = kernels.kick_drift(s.pos, s.vel, s.omega, s.theta, self.inv_mass,
                                        self.inv_inertia, s.kind, s.force, s.torque,
                                        self.gravity, self.drag, self.dt, s.width,
-                                       self.clist.pos_at_build, self.is_big, thr2, thr2_big)
+                                       self.clist.pos_at_build, self.is_big, thr2, thr2_big,
+                                       s.shape_id, s.radius, self.clist.theta_at_build,
+                                       self.fix_x, self.fix_rot)
             self.steps += 1
             s.time = self.t_start + self.steps * self.dt
             if self._needs_rebuild(moved):
@@ -159,7 +176,8 @@ class Simulation:
 
     def check_health(self) -> None:
         s, c = self.state, self.clist
-        worst, bad = kernels.max_overlap_ratio(s.pos, s.radius, c.start, c.j, s.width)
+        worst, bad = kernels.max_overlap_ratio(s.pos, s.radius, c.start, c.j, s.width, s.theta,
+                                               *self._shape_args)
         if bad or not np.all(np.isfinite(s.vel)):
             raise SimulationBlowup(f"non-finite positions or velocities at t = {s.time:.3f} tau_c")
         if worst > 0.5:
@@ -178,7 +196,11 @@ class Simulation:
 
     def contacts(self) -> dict:
         """The touching pairs: i, j, normal force fn, tangential force ft (along
-        t = (-n_y, n_x)), unit normal n (from j to i) and contact point c."""
+        t = (-n_y, n_x)), unit normal n (from j to i) and contact point c.
+
+        A pair with a shaped body takes its overlap, normal and contact point (midway in the
+        overlap) from the polygon distance; ``feature`` is its feature id (-1 for disk pairs)
+        and ``region`` the region index of that feature (-1 for disk pairs)."""
         s, c = self.state, self.clist
         i = c.first()
         j = c.j.astype(np.int64)
@@ -186,15 +208,51 @@ class Simulation:
         d[:, 0] -= s.width * np.round(d[:, 0] / s.width)
         r = np.hypot(d[:, 0], d[:, 1])
         x = s.radius[i] + s.radius[j] - r
+        shaped = (s.shape_id[i] >= 0) | (s.shape_id[j] >= 0)
+        feature = np.full(len(i), -1, np.int64)
+        cpt = None
+        if shaped.any():
+            k = np.flatnonzero(shaped)
+            geo = kernels.shaped_pairs_geometry(i[k], j[k], s.pos, s.radius, s.theta, s.width,
+                                                *self._shape_args)
+            x[k] = geo[:, 0]
+            # n from j to i: the polygon's normal points to the grain
+            sgn = np.where(s.shape_id[i[k]] >= 0, -1.0, 1.0)
+            d[k] = sgn[:, None] * geo[:, 1:3]
+            r[k] = 1.0
+            cpt_k = geo[:, 3:5]
+            feature[k] = geo[:, 5].astype(np.int64)
         on = x > 0
-        i, j, d, r, x = i[on], j[on], d[on], r[on], x[on]
+        if shaped.any():
+            on &= ~shaped | (c.fpair[:, 7] != 0.0)  # a shaped pair touches when it has a force
         n = d / r[:, None]
         cpt = s.pos[i] - (s.radius[i] - 0.5 * x)[:, None] * n
+        if shaped.any():
+            cpt[k] = cpt_k
+        sid = np.maximum(np.where(s.shape_id[i] >= 0, s.shape_id[i], s.shape_id[j]), 0)
+        vst = s.shape_table().vstart
+        region = np.where(feature >= 0, self.region_of[np.clip(2 * vst[sid] + feature, 0,
+                                                              len(self.region_of) - 1)], -1)
+        i, j, n, cpt, x, feature, region = (a[on] for a in (i, j, n, cpt, x, feature, region))
         cpt[:, 0] %= s.width
         fp = c.fpair[on]
         return {"i": i.astype(np.int32), "j": j.astype(np.int32), "fn": fp[:, 2], "ft": fp[:, 3],
                 "nx": n[:, 0], "ny": n[:, 1], "cx": cpt[:, 0], "cy": cpt[:, 1],
-                "overlap": x, "fx": fp[:, 0], "fy": fp[:, 1]}
+                "overlap": x, "fx": fp[:, 0], "fy": fp[:, 1], "feature": feature,
+                "region": region}
+
+    def region_forces(self, index: int) -> np.ndarray:
+        """(n_regions, 2) contact force on shaped body ``index`` summed by surface region (its
+        shape's ``region_names``), m d/tau_c^2."""
+        s = self.state
+        sid = int(s.shape_id[index])
+        if sid < 0:
+            raise InputError(f"body {index} is a disk: it has no surface regions")
+        sh = s.shapes[sid]
+        c = self.clist
+        return kernels.region_forces(index, c.start, c.rstart, c.rev, c.fpair,
+                                     np.ascontiguousarray(sh.feature_region),
+                                     len(sh.region_names))
 
     def body_loads(self, contacts: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Per body: the sum of contact-force magnitudes, and the Love-Weber stress

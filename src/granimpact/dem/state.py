@@ -14,7 +14,11 @@ class State:
     """All bodies of a simulation: grains, wall particles and intruders, in DEM units.
 
     Wall particles (kind 1) are fixed: their inverse mass and inertia are 0 and they are never
-    integrated. Disks have moment of inertia m d^2 / 8.
+    integrated. Disks have moment of inertia m d^2 / 8. A rigid body may instead be a
+    spheropolygon (`granimpact.dem.spheropolygon.Spheropolygon`): ``shape_id[i]`` indexes
+    ``shapes`` (-1 for a disk), its ``radius`` is the bounding radius (used by the neighbour
+    search only), its inertia that of the shape, and ``theta`` is its orientation (rad,
+    counter-clockwise) mapping body-frame points b to ``pos + R(theta) b``.
     """
 
     pos: np.ndarray          # (N, 2) in d, x wrapped into [0, width)
@@ -28,6 +32,9 @@ class State:
     force: np.ndarray = field(default=None)   # (N, 2) contact force (no gravity), m d/tau_c^2
     torque: np.ndarray = field(default=None)  # (N,) contact torque
     theta: np.ndarray = field(default=None)   # (N,) rotation angle, integrated from omega
+    shape_id: np.ndarray = field(default=None)  # (N,) int32: index into shapes, -1 = disk
+    inertia: np.ndarray = field(default=None)   # (N,) m d^2; NaN = disk (m (2r)^2 / 8)
+    shapes: list = field(default_factory=list)  # Spheropolygon of each shape id
 
     def __post_init__(self):
         n = len(self.radius)
@@ -43,6 +50,13 @@ class State:
             self.torque = np.zeros(n)
         if self.theta is None:
             self.theta = np.zeros(n)
+        if self.shape_id is None:
+            self.shape_id = np.full(n, -1, np.int32)
+        self.shape_id = np.ascontiguousarray(self.shape_id, dtype=np.int32)
+        if self.inertia is None:
+            self.inertia = np.full(n, np.nan)
+        self.inertia = np.ascontiguousarray(self.inertia, dtype=np.float64)
+        self.shapes = list(self.shapes)
 
     @property
     def n(self) -> int:
@@ -57,15 +71,45 @@ class State:
         return np.where(self.mobile, 1.0 / self.mass, 0.0)
 
     @property
+    def has_shapes(self) -> bool:
+        return bool(np.any(self.shape_id >= 0))
+
+    @property
     def inv_inertia(self) -> np.ndarray:
-        return np.where(self.mobile, 8.0 / (self.mass * (2 * self.radius) ** 2), 0.0)
+        # disks: exactly the expression of the disk-only engine (bit-identical runs)
+        disk = np.where(self.mobile, 8.0 / (self.mass * (2 * self.radius) ** 2), 0.0)
+        if not self.has_shapes:
+            return disk
+        with np.errstate(divide="ignore", invalid="ignore"):
+            shaped = np.where(self.mobile, 1.0 / self.inertia, 0.0)
+        return np.where(self.shape_id >= 0, shaped, disk)
+
+    def moment_of_inertia(self) -> np.ndarray:
+        """(N,) moment of inertia of every body about its centre of mass (m d^2)."""
+        return np.where(np.isnan(self.inertia), self.mass * (2 * self.radius) ** 2 / 8.0,
+                        self.inertia)
+
+    def shape_table(self) -> "ShapeTable":
+        return ShapeTable.of(self.shapes)
 
     def copy(self) -> "State":
         kw = {f.name: getattr(self, f.name) for f in fields(self)}
-        return State(**{k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in kw.items()})
+        out = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in kw.items()}
+        out["shapes"] = list(self.shapes)  # shapes are immutable: shared
+        return State(**out)
 
-    def append(self, pos, vel, omega, radius, mass, kind) -> int:
-        """Add one body (e.g. an intruder); returns its index."""
+    def append(self, pos, vel, omega, radius, mass, kind, shape=None, theta: float = 0.0) -> int:
+        """Add one body (e.g. an intruder); returns its index. With ``shape`` (a
+        `Spheropolygon`) the body is that rigid shape: ``radius`` is ignored (its bounding
+        radius is used), ``mass`` is the given mass and the inertia scales with it."""
+        sid, inertia = -1, np.nan
+        if shape is not None:
+            sid = len(self.shapes)
+            self.shapes.append(shape)
+            radius = shape.bounding_radius
+            inertia = shape.inertia * float(mass) / shape.mass
+        self.shape_id = np.append(self.shape_id, np.int32(sid)).astype(np.int32)
+        self.inertia = np.append(self.inertia, inertia)
         self.pos = np.vstack([self.pos, np.asarray(pos, float).reshape(1, 2)])
         self.vel = np.vstack([self.vel, np.asarray(vel, float).reshape(1, 2)])
         self.omega = np.append(self.omega, float(omega))
@@ -74,11 +118,42 @@ class State:
         self.kind = np.append(self.kind, np.int8(kind)).astype(np.int8)
         self.force = np.vstack([self.force, np.zeros((1, 2))])
         self.torque = np.append(self.torque, 0.0)
-        self.theta = np.append(self.theta, 0.0)
+        self.theta = np.append(self.theta, float(theta))
         return self.n - 1
 
     def count(self, kind: int) -> int:
         return int(np.count_nonzero(self.kind == kind))
+
+
+@dataclass
+class ShapeTable:
+    """The shapes of a state packed for the numba kernels (one row per shape id).
+
+    ``vstart[s]:vstart[s+1]`` are the rows of shape s in ``verts`` and ``normals`` (body frame,
+    d); ``rounding`` (d) and ``core_radius`` (d) per shape; ``region`` (2 V) the region of each
+    feature, feature f of shape s at ``2 vstart[s] + f``."""
+
+    vstart: np.ndarray
+    verts: np.ndarray
+    normals: np.ndarray
+    rounding: np.ndarray
+    core_radius: np.ndarray
+    region: np.ndarray
+
+    @classmethod
+    def of(cls, shapes) -> "ShapeTable":
+        if not shapes:
+            z2 = np.zeros((1, 2))
+            return cls(np.zeros(1, np.int64), z2, z2, np.zeros(1), np.zeros(1),
+                       np.zeros(2, np.int64))
+        counts = [sh.n for sh in shapes]
+        vstart = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        return cls(vstart, np.ascontiguousarray(np.vstack([sh.vertices for sh in shapes])),
+                   np.ascontiguousarray(np.vstack([sh.normals for sh in shapes])),
+                   np.array([sh.rounding for sh in shapes], float),
+                   np.array([sh.core_radius for sh in shapes], float),
+                   np.ascontiguousarray(np.concatenate([sh.feature_region for sh in shapes]),
+                                        dtype=np.int64))
 
 
 @dataclass
@@ -94,11 +169,13 @@ class ContactList:
     start: np.ndarray     # (N+1,) int64
     j: np.ndarray         # (P,) int32
     spring: np.ndarray    # (P, 2) tangential spring xi
-    fpair: np.ndarray     # (P, 5): fx, fy (on i), fn, ft, torque shift (contact.law)
+    fpair: np.ndarray     # (P, 8): fx, fy (on i), fn, ft, torque shift (contact.law), and for
+    #                       a pair with a shaped body: torque on i, on j, feature id + 1 (0: disks)
     rstart: np.ndarray    # (N+1,) int64
     rev: np.ndarray       # (P,) int64 slot indices
     pos_at_build: np.ndarray  # (N, 2)
     builds: int = 0
+    theta_at_build: np.ndarray = None  # (N,) orientation at the build (rotation rebuild test)
 
     @property
     def n_pairs(self) -> int:
@@ -109,4 +186,4 @@ class ContactList:
         return np.repeat(np.arange(len(self.start) - 1, dtype=np.int32), np.diff(self.start))
 
 
-__all__ = ["State", "ContactList", "GRAIN", "WALL", "INTRUDER"]
+__all__ = ["State", "ShapeTable", "ContactList", "GRAIN", "WALL", "INTRUDER"]
