@@ -155,8 +155,13 @@ class BedConfig(_Strict):
         return self
 
 
+INTRUDER_SHAPES = ("disk", "triangle", "ogive", "polygon", "rectangle")
+
+
 class IntruderConfig(_Strict):
-    """The disk intruder (lengths in d, masses in m, speeds in d/tau_c)."""
+    """The intruder: a disk, or a rigid spheropolygon (lengths in d, masses in m, speeds in
+    d/tau_c, angles in rad). A shaped intruder is free to translate and rotate unless
+    ``fixed_x`` / ``fixed_rotation``; see docs/shaped-intruders.md."""
 
     diameter: float = Field(10.0, gt=0.0, description="intruder diameter D_i, in d")
     mass: Optional[float] = Field(
@@ -165,9 +170,47 @@ class IntruderConfig(_Strict):
     x: float = Field(0.5, ge=0.0, le=1.0, description="drop position as a fraction of the box width L, in [0, 1]")
     v0: float = Field(0.7, ge=0.0, le=20.0, description="launch speed downward, in d/tau_c, in [0, 20]")
     gap: float = Field(0.05, ge=0.0, le=10.0, description="initial gap between intruder and surface, in d")
+    shape: Literal["disk", "triangle", "ogive", "polygon", "rectangle"] = Field(
+        "disk", description="intruder shape: disk (of diameter), triangle, ogive, polygon or rectangle")
+    width: Optional[float] = Field(
+        None, gt=0.0, description="width W of a shaped intruder across the motion, in d; None = diameter")
+    slope: float = Field(1.0, ge=0.0, le=20.0, description="triangle edge slope s (nose length / half-width), in [0, 20]")
+    tip_radius: float = Field(0.0, ge=0.0, description="triangle corner (tip) radius of curvature, in d")
+    tail: float = Field(0.0, ge=0.0, description="length of the rectangular tail above a triangle or ogive nose, in d")
+    aspect: float = Field(1.0, gt=0.0, le=20.0, description="ogive nose a/b (nose length over half-width), in (0, 20]")
+    height: Optional[float] = Field(None, gt=0.0, description="rectangle height, in d; None = width")
+    vertices: Optional[list[tuple[float, float]]] = Field(
+        None, description="polygon outline: convex vertices [[x, y], ...] in d (y up, the nose is the lowest part)")
+    rounding: float = Field(0.0, ge=0.0, description="corner rounding radius of an ogive, polygon or rectangle, in d")
+    n_vertices: int = Field(64, ge=3, le=2048, description="vertices of the polygonised ogive nose")
+    theta0: float = Field(0.0, ge=-3.1416, le=3.1416, description="initial tilt (counter-clockwise), in rad, in [-pi, pi]")
+    omega0: float = Field(0.0, ge=-10.0, le=10.0, description="initial angular velocity (counter-clockwise), in 1/tau_c")
+    fixed_rotation: bool = Field(False, description="hold the intruder's angular velocity at omega0")
+    fixed_x: bool = Field(False, description="hold the intruder's horizontal velocity at 0")
+
+    @model_validator(mode="after")
+    def _shape_fields(self):
+        if self.shape == "polygon" and not self.vertices:
+            raise ValueError("intruder.vertices: a polygon intruder needs at least 3 vertices [[x, y], ...] in d")
+        if self.shape != "polygon" and self.vertices is not None:
+            raise ValueError(f"intruder.vertices: only for shape = 'polygon' (shape is {self.shape!r})")
+        if self.shape == "triangle" and self.slope == 0.0 and self.tail == 0.0:
+            raise ValueError("intruder.tail: a flat (slope 0) triangle needs tail > 0 d")
+        return self
+
+    @property
+    def shaped(self) -> bool:
+        return self.shape != "disk"
+
+    @property
+    def width_value(self) -> float:
+        """Width across the motion (d): ``width``, else ``diameter``."""
+        return self.width if self.width is not None else self.diameter
 
     @property
     def mass_value(self) -> float:
+        """Mass of a disk intruder (m); a shaped intruder's default mass follows from its area
+        (`granimpact.dem.impact.intruder_body`)."""
         return self.mass if self.mass is not None else self.diameter**2
 
 
@@ -213,6 +256,10 @@ class ImpactConfig(_Strict):
 
     @model_validator(mode="after")
     def _intruder_fits(self):
+        if self.intruder.shaped and self.intruder.width_value >= self.bed.width:
+            raise ValueError(
+                f"intruder.width = {self.intruder.width_value} d must be smaller than the box "
+                f"width bed.width = {self.bed.width} d")
         if self.intruder.diameter >= self.bed.width:
             raise ValueError(
                 f"intruder.diameter = {self.intruder.diameter} d must be smaller than the box "

@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 
 import numba as nb
+import numpy as np
 
 from .periodic import min_image
 
@@ -193,3 +194,16 @@ def pair_loads(nx, ny, fn, ft, lx, ly, ax, ay):
     fgx = fn * nx - ft * ny
     fgy = fn * ny + ft * nx
     return fgx, fgy, -fgx, -fgy, ax * fgy - ay * fgx, -(lx * fgy - ly * fgx)
+
+
+@nb.njit(cache=True)
+def core_distances(dx, dy, phi, verts, normals):
+    """Signed distances (d) of the points (dx[k], dy[k]) (world offsets from the COM) from the
+    core polygon of a body at orientation phi: the vector form of `core_closest` (set-up and
+    analysis, not the force pass)."""
+    c = math.cos(phi)
+    s = math.sin(phi)
+    out = np.empty(dx.shape[0])
+    for k in range(dx.shape[0]):
+        out[k] = core_closest(c * dx[k] + s * dy[k], -s * dx[k] + c * dy[k], verts, normals)[0]
+    return out

@@ -1,4 +1,5 @@
-"""One impact: a disk intruder dropped on a settled bed, recorded into a run file."""
+"""One impact: an intruder (a disk or a rigid spheropolygon) dropped on a settled bed,
+recorded into a run file."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from ..io.runfile import SERIES_COLUMNS, RunWriter
 from .simulation import Simulation
 from .writers import (CheckpointWriter, ImpactRecorder, Periodic, SnapshotWriter, StopAfterContact,
                       StopAtRest, StopWithoutContact, TimeInterval, series_arrays)
+from .spheropolygon import Spheropolygon
 from .state import State
 
 
@@ -72,6 +74,62 @@ def place_intruder(state: State, x0: float, radius: float, gap: float) -> tuple[
     return float(yc), surface
 
 
+def intruder_body(ic) -> Spheropolygon | None:
+    """The rigid body of a shaped intruder config (`IntruderConfig`, DEM units), or None for a
+    disk. Mass: ``ic.mass`` (m), else the grains' areal density (4/pi m/d^2) times the area."""
+    from ..models.collisional import shapes as ms
+
+    if not ic.shaped:
+        return None
+    W = ic.width_value
+    kw = dict(mass=ic.mass)
+    if ic.shape == "triangle":
+        return Spheropolygon.triangle(ic.slope, W, ic.tail, ic.tip_radius, **kw)
+    if ic.shape == "rectangle":
+        return Spheropolygon.rectangle(W, ic.height if ic.height is not None else W,
+                                       ic.rounding, **kw)
+    if ic.shape == "polygon":
+        return Spheropolygon.polygon(np.asarray(ic.vertices, float), ic.rounding, **kw)
+    # ogive: the collisional model's outline, 1 m = 1 d
+    return Spheropolygon.from_shape(ms.Ogive(ic.aspect, W, ic.tail), 1.0, rounding=ic.rounding,
+                                    n_vertices=ic.n_vertices, mass=ic.mass)
+
+
+def place_body(state: State, x0: float, body: Spheropolygon, phi: float,
+               gap: float) -> tuple[float, float]:
+    """COM height that puts ``body`` (orientation phi) at x0 just ``gap`` above the grains, and
+    the local surface height (mean column top within the body's width).
+
+    Starts above everything and lowers the body by the smallest grain clearance until it is
+    ``gap`` (within 1e-9 d): a convex body moved by less than its distance to a grain cannot
+    touch it, so the descent never overshoots."""
+    from .bed import surface_profile
+    from .contact_polygon import core_distances
+
+    g = state.kind == GRAIN
+    gx, gy, gr = state.pos[g, 0], state.pos[g, 1], state.radius[g]
+    dx = gx - x0
+    dx -= state.width * np.round(dx / state.width)
+    near = np.abs(dx) < body.bounding_radius + gr
+    xs = body.outline(phi)[:, 0]
+    xb, tops = surface_profile(state)
+    dxb = xb - x0
+    dxb -= state.width * np.round(dxb / state.width)
+    under = (dxb > xs.min()) & (dxb < xs.max()) & np.isfinite(tops)
+    surface = float(np.mean(tops[under])) if under.any() else float(np.max(gy + gr))
+    yc = float(np.max(gy + gr)) + body.bounding_radius + gap + 1.0
+    if not near.any():
+        return yc, surface
+    dxn, yn, rn = dx[near], gy[near], gr[near]
+    for _ in range(200):
+        clear = core_distances(dxn, yn - yc, phi, body.vertices, body.normals) - body.rounding - rn
+        step = float(clear.min()) - gap
+        if step < 1e-9:
+            break
+        yc -= step
+    return float(yc), surface
+
+
 def first_zero_crossing(t, v, z, t_from=0.0):
     """Time and depth where v first changes sign from > 0 to <= 0 after ``t_from``."""
     t, v, z = map(np.asarray, (t, v, z))
@@ -101,17 +159,30 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
     ic, rc = cfg.intruder, cfg.run
     L = state.width
     x0 = (ic.x * L) % L
-    R = 0.5 * ic.diameter
-    yc, surface = place_intruder(state, x0, R, ic.gap)
-    m_i = ic.mass_value
-    idx = state.append(pos=(x0, yc), vel=(0.0, -ic.v0), omega=0.0, radius=R, mass=m_i,
-                       kind=INTRUDER)
+    body = intruder_body(ic)
+    if body is None:
+        R = 0.5 * ic.diameter
+        yc, surface = place_intruder(state, x0, R, ic.gap)
+        m_i = ic.mass_value
+        idx = state.append(pos=(x0, yc), vel=(0.0, -ic.v0), omega=0.0, radius=R, mass=m_i,
+                           kind=INTRUDER)
+    else:
+        yc, surface = place_body(state, x0, body, ic.theta0, ic.gap)
+        m_i = body.mass
+        R = body.bounding_radius
+        idx = state.append(pos=(x0, yc), vel=(0.0, -ic.v0), omega=ic.omega0, radius=R,
+                           mass=m_i, kind=INTRUDER, shape=body, theta=ic.theta0)
     sim = Simulation(state, cfg.contact, dt=rc.dt, skin=rc.skin, skin_big=max(1.0, rc.skin),
                      rebuild_every=rc.rebuild_every, threads=threads)
+    if body is not None:
+        sim.constrain(idx, fixed_x=ic.fixed_x, fixed_rotation=ic.fixed_rotation)
     units = UnitSystem(k_n=cfg.contact.k_n)
     e0 = sum(sim.energies().values())
     box = {"width": L, "surface_local": surface, "surface_height": bed.stats.get("surface_height"),
            "x0": x0}
+    if body is not None:
+        box["intruder_shape"] = {**body.summary(), "theta0": ic.theta0,
+                                 "vertices_xy": body.vertices.tolist()}
     out = Path(out) if out is not None else None
     writer = None
     if out is not None:
@@ -120,7 +191,8 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
     ckpt_path = out.with_suffix(".checkpoint.h5") if out is not None else None
 
     every = Periodic(rc.record_every)
-    recorder = ImpactRecorder(idx, R, m_i, e0, every)
+    recorder = ImpactRecorder(idx, R, m_i, e0, every, body=body)
+    columns = SERIES_COLUMNS + recorder.extra_columns
     checkpoints = CheckpointWriter(ckpt_path, cfg.model_dump_json(),
                                    TimeInterval(rc.checkpoint_every, Periodic(rc.record_every)))
     writers = [recorder]
@@ -156,7 +228,7 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
         raise
     wall = time.perf_counter() - wall0
 
-    series = series_arrays(recorder.rows, SERIES_COLUMNS)
+    series = series_arrays(recorder.rows, columns)
     tc = recorder.t_contact if recorder.t_contact is not None else math.nan
     y_ref = recorder.y_ref if recorder.y_ref is not None else surface
     series["t"] = series["t"] - tc
@@ -192,5 +264,6 @@ def _summary(series, sim, wall, cfg, bed, tc, m_i, surface) -> dict:
         "surface_height": bed.stats.get("surface_height"), "intruder_mass": m_i,
         "gravity": sim.gravity, "v0": cfg.intruder.v0, "x0": cfg.intruder.x * sim.state.width,
         "neighbor_builds": sim.clist.builds, "bed_key": bed.key, "status": "ok",
-        "contacted": not math.isnan(tc),
+        "contacted": not math.isnan(tc), "shape": cfg.intruder.shape,
+        "theta_final": float(series["theta"][-1]),
     }

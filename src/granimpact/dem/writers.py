@@ -85,9 +85,14 @@ class ImpactRecorder:
     """One row of the intruder time series per firing (see `granimpact.io.runfile.SERIES_COLUMNS`);
     notes the time of first contact (first nonzero contact force on the intruder)."""
 
-    def __init__(self, index: int, radius: float, mass: float, e0: float, trigger: Trigger):
+    def __init__(self, index: int, radius: float, mass: float, e0: float, trigger: Trigger,
+                 body=None):
         self.index, self.radius, self.mass, self.e0 = index, float(radius), float(mass), e0
         self.trigger = trigger
+        #: a shaped intruder (`Spheropolygon`): z from its lowest point, force by region
+        self.body = body
+        self.extra_columns = () if body is None else tuple(
+            f"f{c}_{r}" for r in body.region_names for c in "xy")
         self.rows: list[tuple] = []
         self.t_contact: float | None = None
         self.y_ref: float | None = None
@@ -96,7 +101,10 @@ class ImpactRecorder:
         s, i = sim.state, self.index
         t = s.time
         f = s.force[i]
-        y_low = s.pos[i, 1] - self.radius
+        if self.body is None:
+            y_low = s.pos[i, 1] - self.radius
+        else:
+            y_low = s.pos[i, 1] + self.body.lowest_point(s.theta[i])
         if self.t_contact is None and (f[0] != 0.0 or f[1] != 0.0):
             self.t_contact, self.y_ref = t, y_low
         e = sim.energies()
@@ -104,7 +112,8 @@ class ImpactRecorder:
         self.rows.append((t, y_low, -v[1], sim.gravity - f[1] / self.mass, s.pos[i, 0], s.pos[i, 1],
                           v[0], v[1], s.omega[i], s.theta[i], f[0], f[1], s.torque[i],
                           e["e_kin"], e["e_el"], e["e_pot"],
-                          self.e0 - (e["e_kin"] + e["e_el"] + e["e_pot"])))
+                          self.e0 - (e["e_kin"] + e["e_el"] + e["e_pot"]))
+                         + (tuple(sim.region_forces(i).ravel()) if self.body is not None else ()))
 
     @property
     def speed(self) -> float:

@@ -4,7 +4,8 @@ Layout (documented in docs/runfile.md):
 
     /                     attrs: format, version, config (JSON), units (JSON), summary (JSON),
                                  box (JSON), timing (JSON: wall time, speed), created
-    /series/<column>      intruder time series, one float64 dataset per column
+    /series/<column>      intruder time series, one float64 dataset per column (a shaped
+                          intruder adds fx_<region>, fy_<region>: contact force by region)
     /bodies/{radius,mass,kind}   per-body constants (kind: 0 grain, 1 wall, 2 intruder)
     /snapshots/NNNNN      attrs: t (tau_c since first contact), step
         pos, vel, omega, force, stress        per body (force: load magnitude, `Snapshot.load`)
@@ -43,6 +44,12 @@ SERIES_UNITS = unit_labels("DEM", {
     "fx": "force", "fy": "force", "torque": "torque", "e_kin": "energy", "e_el": "energy",
     "e_pot": "energy", "e_diss": "energy"})
 CONTACT_FIELDS = ("i", "j", "fn", "ft", "nx", "ny", "cx", "cy")
+
+
+def series_columns(series) -> list:
+    """The standard columns, then any others of ``series`` (a shaped intruder's force by
+    region, fx_<region> / fy_<region>) in their order."""
+    return list(SERIES_COLUMNS) + [k for k in series if k not in SERIES_COLUMNS]
 
 
 def _ds(group, name, data):
@@ -99,15 +106,20 @@ class RunWriter:
         for g in self.snaps.values():
             g.attrs["t"] = float(g.attrs["t"] - t_offset)
         s = self.f.create_group("series")
-        for k in SERIES_COLUMNS:
+        columns = series_columns(series)
+        for k in columns:
             _ds(s, k, np.asarray(series[k], np.float64))
+        extra = [k for k in columns if k not in SERIES_COLUMNS]
+        if extra:
+            self.f.attrs["series_units"] = json.dumps(
+                {**SERIES_UNITS, **{k: SERIES_UNITS["fx"] for k in extra}})
         self.f.attrs["summary"] = json.dumps(summary, sort_keys=True)
         self.f.attrs["timing"] = json.dumps(timing or {}, sort_keys=True)
         self.f.attrs["created"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         self.f.close()
         self._ctx.__exit__(None, None, None)
         if csv:
-            frame = pd.DataFrame({k: series[k] for k in SERIES_COLUMNS})
+            frame = pd.DataFrame({k: series[k] for k in columns})
             with atomic_path(self.path.with_suffix(".csv")) as tmp:
                 frame.to_csv(tmp, index=False, float_format="%.10g")
         return self.path
@@ -160,7 +172,8 @@ class Run:
             self.summary = json.loads(f.attrs["summary"])
             self.summary.update(json.loads(f.attrs.get("timing", "{}")))
             self.box = json.loads(f.attrs["box"])
-            self.series = pd.DataFrame({k: f["series"][k][()] for k in SERIES_COLUMNS})
+            self.series = pd.DataFrame({k: f["series"][k][()]
+                                        for k in series_columns(f["series"])})
             self.radius = f["bodies/radius"][()]
             self.mass = f["bodies/mass"][()]
             self.kind = f["bodies/kind"][()]
