@@ -47,18 +47,25 @@ def shaped_pair(g, b, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, v
 
     The law gets the polygon's overlap and normal as a disk pair of radii (r_g, rounding) at
     centre distance dist (the grain's distance from the core), and the relative velocity of
-    the two contact points with zero spins, so it runs unchanged. Returns (hit, F on g, fn,
+    the two surface points with zero spins, so it runs unchanged; a rounded vertex is then
+    exactly a disk of the rounding radius. Returns (hit, F on g, fn,
     ft, spring, energy, torque on g, torque on b, feature)."""
     c_shift = 0.5 if prm[P_LEVER] != 0.0 else 0.0
     x, dist, nx, ny, lx, ly, ax, ay, feat = shaped_geometry(
         g, b, pos, radius, theta, shape_of, vstart, verts, normals, rounding, width, c_shift)
     if x <= 0.0:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1
-    if c_shift == 0.0:  # radius lever arm: the grain's arm is its radius
-        ax = -radius[g] * nx
-        ay = -radius[g] * ny
-    cvx, cvy, vn, vt = contact_velocity(vel[g, 0], vel[g, 1], omega[g], ax, ay, vel[b, 0],
-                                        vel[b, 1], omega[b], lx, ly, nx, ny)
+    # as in the disk law, the sliding velocity is that of the two surface points (the grain's
+    # at -r_g n, the body's at q + r n), the torques act at the contact point (midway in the
+    # overlap, or the surfaces with the radius lever arm)
+    rg = radius[g]
+    if c_shift == 0.0:
+        ax = -rg * nx
+        ay = -rg * ny
+    sh = c_shift * x
+    cvx, cvy, vn, vt = contact_velocity(vel[g, 0], vel[g, 1], omega[g], -rg * nx, -rg * ny,
+                                        vel[b, 0], vel[b, 1], omega[b], lx + sh * nx,
+                                        ly + sh * ny, nx, ny)
     d = max(dist, MIN_CORE_DISTANCE)
     sid = shape_of[b]
     hit, fx, fy, fn, ft, sx, sy, en, _ = contact_force(
@@ -153,7 +160,7 @@ def _shaped_slot(i, j, p, pos, vel, omega, radius, theta, inv_mass, kind, spring
 
 @nb.njit(parallel=True, cache=True)
 def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev, fpair,
-             force, torque, gravity, drag, half_dt):
+             force, torque, gravity, drag, half_dt, fix_x, fix_rot):
     n = vel.shape[0]
     for i in nb.prange(n):
         fx = 0.0
@@ -192,9 +199,11 @@ def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev
         if kind[i] == WALL:
             continue
         im = inv_mass[i]
-        vel[i, 0] += half_dt * (fx * im - drag * vel[i, 0])
+        if not fix_x[i]:
+            vel[i, 0] += half_dt * (fx * im - drag * vel[i, 0])
         vel[i, 1] += half_dt * (fy * im - gravity - drag * vel[i, 1])
-        omega[i] += half_dt * (tq * inv_inertia[i] - drag * omega[i])
+        if not fix_rot[i]:
+            omega[i] += half_dt * (tq * inv_inertia[i] - drag * omega[i])
 
 
 @nb.njit(parallel=True, cache=True)

@@ -98,7 +98,7 @@ class Simulation:
                             *self._shape_args)
         kernels.sum_kick(s.vel, s.omega, s.radius, self.inv_mass, self.inv_inertia, s.kind,
                          c.start, c.rstart, c.rev, c.fpair, s.force, s.torque, self.gravity,
-                         self.drag, half_dt)
+                         self.drag, half_dt, self.fix_x, self.fix_rot)
 
     def _needs_rebuild(self, moved: int) -> bool:
         if self.rebuild_every:
