@@ -34,11 +34,44 @@ def build_config(config: Optional[Path] = None, **flags):
         "mass": "intruder.mass", "dt": "run.dt", "t_max": "run.t_max",
         "record_every": "run.record_every", "snapshot_every": "run.snapshot_every",
         "stop_at_rest": "run.stop_at_rest", "threads": "run.threads",
+        "shape": "intruder.shape", "slope": "intruder.slope", "tip_radius": "intruder.tip_radius",
+        "tail": "intruder.tail", "aspect": "intruder.aspect", "shape_height": "intruder.height",
+        "vertices": "intruder.vertices", "rounding": "intruder.rounding",
+        "tilt": "intruder.theta0", "omega0": "intruder.omega0",
+        "fixed_rotation": "intruder.fixed_rotation", "fixed_x": "intruder.fixed_x",
     }
+    from ..errors import InputError
+
+    from ..config import apply_params
+
+    params = {}
     for key, value in flags.items():
         if value is not None:
-            cfg = set_path(cfg, paths[key], value)
-    return cfg
+            params[paths[key]] = _parse_vertices(value) if key == "vertices" else value
+    if not params:
+        return cfg
+    try:  # all at once: a shape and its parameters are checked together
+        return apply_params(cfg, params)
+    except InputError as exc:  # name the flag the user typed
+        msg = str(exc).split("}: ")[-1]  # drop the echo of all the params
+        named = [k for k, v in flags.items() if v is not None and paths[k] in msg]
+        if named:
+            msg = f"--{named[0].replace('_', '-')}: {msg}"
+        raise InputError(msg) from None
+
+
+def _parse_vertices(text: str):
+    """--vertices as JSON [[x, y], ...] (d)."""
+    import json
+
+    from ..errors import InputError
+
+    try:
+        v = json.loads(text)
+        v = [(float(a), float(b)) for a, b in v]
+    except (ValueError, TypeError):
+        raise InputError(f"--vertices: expected JSON [[x, y], ...] in d, got {text!r}") from None
+    return v
 
 
 def _progress(description: str, enabled: bool = True):
@@ -108,7 +141,19 @@ def register(app: typer.Typer) -> None:
         mu: Optional[float] = Opt(None, help="grain-grain (and grain-intruder) friction, >= 0 (default 0.5)"),
         alpha: Optional[float] = Opt(None, help="normal force exponent, in [1, 3] (default 1)"),
         x: Optional[float] = Opt(None, "--x", help="drop position as a fraction of the box width L, in [0, 1] (default 0.5)"),
-        diameter: Optional[float] = Opt(None, help="intruder diameter D_i [d] (default 10)"),
+        diameter: Optional[float] = Opt(None, help="intruder diameter D_i [d] (default 10); for a shaped intruder its width W [d] across the motion"),
+        shape: Optional[str] = Opt(None, help="intruder shape: disk (default), triangle, ogive, polygon or rectangle (a rigid body, free to translate and rotate)"),
+        slope: Optional[float] = Opt(None, help="triangle edge slope s (nose length / half-width), dimensionless, in [0, 20] (default 1)"),
+        tip_radius: Optional[float] = Opt(None, help="triangle corner (tip) radius [d], >= 0 (default 0)"),
+        tail: Optional[float] = Opt(None, help="rectangular tail above a triangle or ogive nose [d], >= 0 (default 0; a slope-0 triangle needs > 0)"),
+        aspect: Optional[float] = Opt(None, help="ogive nose a/b (nose length / half-width), dimensionless, in (0, 20] (default 1)"),
+        shape_height: Optional[float] = Opt(None, "--shape-height", help="rectangle height [d], > 0 (default: its width)"),
+        vertices: Optional[str] = Opt(None, help="polygon outline as JSON [[x, y], ...] [d], convex, y up"),
+        rounding: Optional[float] = Opt(None, help="corner rounding radius of an ogive, polygon or rectangle [d], >= 0 (default 0)"),
+        tilt: Optional[float] = Opt(None, help="initial tilt theta0 [rad], counter-clockwise, in [-pi, pi] (default 0)"),
+        omega0: Optional[float] = Opt(None, help="initial angular velocity [1/tau_c], counter-clockwise, in [-10, 10] (default 0)"),
+        fixed_rotation: Optional[bool] = Opt(None, "--fixed-rotation/--free-rotation", help="hold a shaped intruder's angular velocity at omega0 (default free)"),
+        fixed_x: Optional[bool] = Opt(None, "--fixed-x/--free-x", help="hold a shaped intruder's horizontal velocity at 0 (default free)"),
         mass: Optional[float] = Opt(None, help="intruder mass [m] (default (D_i/d)^2: the grains' areal density)"),
         t_max: Optional[float] = Opt(None, help="simulated time after first contact [tau_c] (default 400)"),
         dt: Optional[float] = Opt(None, help="time step [tau_c], at most 0.1 (default 0.02)"),
@@ -125,16 +170,24 @@ def register(app: typer.Typer) -> None:
         name: Optional[str] = Opt(None, help="run file name without extension (default impact-<config hash>)"),
         as_json: bool = Opt(False, "--json", help=JSON_HELP),
     ):
-        """Drop a disk intruder on a settled bed; write a run file and print the summary:
-        z_stop, z_max, z_final [d], t_stop [tau_c], speed in particle-steps/s."""
+        """Drop an intruder (a disk, or a rigid triangle, ogive, polygon or rectangle) on a
+        settled bed; write a run file and print the summary: z_stop, z_max, z_final [d],
+        t_stop [tau_c], theta_final [rad], speed in particle-steps/s."""
         from ..config import config_hash
         from ..dem.impact import run_impact
 
         cfg = build_config(config, v0=v0, model=model, e=e, mu=mu, alpha=alpha, x=x,
-                           diameter=diameter, mass=mass, t_max=t_max, dt=dt,
+                           diameter=diameter, mass=mass, t_max=t_max, dt=dt, shape=shape,
+                           slope=slope, tip_radius=tip_radius, tail=tail, aspect=aspect,
+                           shape_height=shape_height, vertices=vertices, rounding=rounding,
+                           tilt=tilt, omega0=omega0, fixed_rotation=fixed_rotation,
+                           fixed_x=fixed_x,
                            record_every=record_every, snapshot_every=snapshot_every,
                            stop_at_rest=stop_at_rest, n=n, width=width, height=height,
                            seed=seed, threads=threads)
+        from ..dem.impact import intruder_body
+
+        intruder_body(cfg.intruder)  # a bad outline fails now, not after settling the bed
         bed, _, _ = _bed(cfg, cache, cfg.run.threads, quiet=as_json)
         path = Path(out) / f"{name or 'impact-' + config_hash(cfg.model_dump())}.h5"
         with _progress("impact", not as_json) as prog:

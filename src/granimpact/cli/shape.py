@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+
+import numpy as np
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -25,6 +27,15 @@ ApproxOpt = Annotated[str, typer.Option(
     "--approximation", help="Eigenvalue approximation: 'constant-speed' (lambda = +-Gamma) or "
     "'drag-deceleration' (lambda = h/2m +- sqrt(h^2/4m^2 + Gamma^2)).")]
 JsonOpt = Annotated[bool, typer.Option("--json", help=JSON_HELP)]
+DemOpt = Annotated[bool, typer.Option(
+    "--dem", help="Also print the DEM body an impact would use (key 'dem'): the outline in "
+    "grain diameters d, area [d^2], mass [m, grains' areal density], inertia [m d^2], "
+    "bounding radius [d], core vertices [d] and rounding [d].")]
+GrainOpt = Annotated[float, typer.Option(
+    "--grain-diameter", help="Mean grain diameter d in m that converts the shape to DEM units "
+    "(with --dem), > 0.")]
+NVertOpt = Annotated[int, typer.Option(
+    "--n-vertices", help="Vertices of a polygonised curved outline (with --dem), >= 3.")]
 MassOpt = Annotated[Optional[float], typer.Option(
     "--mass", help="Intruder mass in kg (default: bronze sheet, 20.49 kg/m^2 times the area).")]
 
@@ -36,9 +47,28 @@ def _model(B0, h_inf, tip, approximation):
                             approximation=approximation)
 
 
-def _report(shape, B0, h_inf, tip, approximation, as_json, extra=None):
+def dem_geometry(shape, grain_diameter: float, n_vertices: int = 64) -> dict:
+    """The DEM body of a model shape (`Spheropolygon.from_shape`, area-matched outline, mass
+    from the grains' areal density) as a JSON-ready dict in DEM units (d, m, m d^2)."""
+    from ..dem.spheropolygon import Spheropolygon
+    from ..errors import InputError
+
+    if not (math.isfinite(grain_diameter) and grain_diameter > 0):
+        raise InputError(f"--grain-diameter: must be > 0 m, got {grain_diameter}")
+    body = Spheropolygon.from_shape(shape, grain_diameter, n_vertices=n_vertices)
+    out = body.summary()
+    out.update(core_vertices=body.vertices.tolist(), grain_diameter_m=grain_diameter,
+               width=float(np.ptp(body.outline()[:, 0])), lowest_point=body.lowest_point(),
+               units="lengths d, mass m, inertia m d^2, area d^2")
+    return out
+
+
+def _report(shape, B0, h_inf, tip, approximation, as_json, extra=None, dem=False,
+            grain_diameter=4e-3, n_vertices=64):
     summary = _model(B0, h_inf, tip, approximation).evaluate(shape).summary
     summary.update(extra or {})
+    if dem:
+        summary["dem"] = dem_geometry(shape, grain_diameter, n_vertices)
     emit(summary, as_json, title=f"granimpact shape {shape.name}")
 
 
@@ -50,12 +80,15 @@ def circle(
     h_inf: HInfOpt = 0.2,
     approximation: ApproxOpt = "constant-speed",
     as_json: JsonOpt = False,
+    dem: DemOpt = False,
+    grain_diameter: GrainOpt = 4e-3,
+    n_vertices: NVertOpt = 64,
 ):
     """Circular intruder: I = 2D/3 (m), no torque (J = 0)."""
     from ..models.collisional.shapes import Circle
 
     _report(Circle(diameter, mass=mass), B0, h_inf, True, approximation, as_json,
-            {"diameter": diameter})
+            {"diameter": diameter}, dem, grain_diameter, n_vertices)
 
 
 @app.command()
@@ -69,12 +102,15 @@ def ogive(
     h_inf: HInfOpt = 0.2,
     approximation: ApproxOpt = "constant-speed",
     as_json: JsonOpt = False,
+    dem: DemOpt = False,
+    grain_diameter: GrainOpt = 4e-3,
+    n_vertices: NVertOpt = 64,
 ):
     """Ogive: half-ellipse nose on a rectangular tail."""
     from ..models.collisional.shapes import Ogive
 
     _report(Ogive(aspect, width, tail, mass=mass), B0, h_inf, True, approximation, as_json,
-            {"aspect": aspect, "width": width, "tail": tail})
+            {"aspect": aspect, "width": width, "tail": tail}, dem, grain_diameter, n_vertices)
 
 
 @app.command()
@@ -94,6 +130,8 @@ def triangle(
     h_inf: HInfOpt = 0.2,
     approximation: ApproxOpt = "constant-speed",
     as_json: JsonOpt = False,
+    dem: DemOpt = False,
+    grain_diameter: GrainOpt = 4e-3,
 ):
     """Triangular nose on a rectangular tail: I = W/(1+s^2), plus the tip term."""
     from ..models.collisional.shapes import Triangle
@@ -101,7 +139,7 @@ def triangle(
     shape = Triangle(slope, width, tail=tail, area=area, tip_radius=tip_radius, mass=mass)
     _report(shape, B0, h_inf, tip, approximation, as_json,
             {"slope": slope, "half_angle_deg": math.degrees(shape.half_angle),
-             "width": width, "tail": shape.tail})
+             "width": width, "tail": shape.tail}, dem, grain_diameter)
 
 
 @app.command("critical-slope")
