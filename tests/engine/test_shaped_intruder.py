@@ -215,3 +215,30 @@ def test_momentum_and_angular_momentum_conserved_with_friction():
         assert np.all(np.abs(p - p0) < 1e-12 * scale_p)
         assert abs(L - L0) < 1e-11 * scale_L
     assert torque_seen > 0  # the contacts did torque the triangle
+
+
+def test_rotation_alone_triggers_rebuilds_and_no_grain_is_missed():
+    """A slender paddle (16 x 1 d, held spinning at 0.2 rad/tau_c, not translating) sweeps
+    into grains that were far outside its neighbour cut at the last build: the rebuild test
+    counts |dx| + R_bound |dtheta|, so each grain gets a slot in time, is struck and pushed,
+    and no overlap grows beyond a normal contact's (a rebuild test blind to rotation would
+    let the paddle pass through them with no force)."""
+    cfg = contact(e=0.5)
+    paddle = Spheropolygon.rectangle(16.0, 1.0, rounding=0.0, mass=HEAVY)
+    angles = np.radians([40.0, 80.0, 130.0])
+    grains = [(100 + 6.0 * math.cos(a), 6.0 * math.sin(a), 0.0, 0.0, 0.5) for a in angles]
+    s = state_with(paddle, (100.0, 0.0), grains, omega_b=0.2)
+    sim = Simulation(s, cfg, dt=0.005, gravity=0.0, skin=0.2, skin_big=0.5, threads=1,
+                     check_every=0)
+    sim.constrain(s.n - 1, fixed_rotation=True)
+    assert sim.clist.n_pairs == 0  # nothing near the paddle at the start
+    worst = 0.0
+    for _ in range(int(1.0 / 0.2 * math.radians(140) / 0.005)):  # turn by 140 degrees
+        sim.run(1)
+        ct = sim.contacts()
+        if len(ct["overlap"]):
+            worst = max(worst, float(ct["overlap"].max()))
+    assert sim.clist.builds > 3
+    assert np.all(np.hypot(*s.vel[:3].T) > 0.1)  # all three were struck (tip speed 1.2)
+    v_tip = 0.2 * 6.5  # d/tau_c at the grains' radius plus their own
+    assert 0.0 < worst < v_tip / math.sqrt(cfg.stiffness)
