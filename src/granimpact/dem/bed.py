@@ -33,6 +33,9 @@ class Bed:
     contact: ContactConfig
     stats: dict = field(default_factory=dict)
     key: str = ""
+    #: contact history {"i", "j", "spring"} (pairs i < j with a nonzero tangential spring, d);
+    #: None for a bed read from a file without one (bed files before version 2)
+    history: dict | None = None
 
     @property
     def surface_height(self) -> float:
@@ -41,14 +44,23 @@ class Bed:
     def save(self, path: str | Path) -> Path:
         st = self.state
         return write_bed(path, {k: getattr(st, k) for k in BED_ARRAYS}, st.width,
-                         self.config.model_dump(), self.contact.model_dump(), self.stats, self.key)
+                         self.config.model_dump(), self.contact.model_dump(), self.stats, self.key,
+                         self.history)
 
     @classmethod
     def load(cls, path: str | Path) -> "Bed":
         d = read_bed(path)
         state = State(width=d["width"], **d["arrays"])
         return cls(state, BedConfig.model_validate(d["bed_config"]),
-                   ContactConfig.model_validate(d["contact_config"]), d["stats"], d["key"])
+                   ContactConfig.model_validate(d["contact_config"]), d["stats"], d["key"],
+                   d["history"])
+
+    @property
+    def needs_history(self) -> bool:
+        """Whether the bed's springs matter (a tangential spring on some pair kind) but were
+        not stored (a bed file before version 2)."""
+        kt = max(self.contact.pair(k).kt_ratio for k in ("grain", "wall"))
+        return self.history is None and kt > 0
 
 
 # -- placement --------------------------------------------------------------------------
@@ -121,9 +133,11 @@ def initial_state(cfg: BedConfig) -> State:
 
 # -- settling ---------------------------------------------------------------------------
 def settle(state: State, bed: BedConfig, contact: ContactConfig, dt: float = 0.02,
-           skin: float = 0.3, threads: int | None = 0, progress=None) -> dict:
+           skin: float = 0.3, threads: int | None = 0, progress=None,
+           history_out: dict | None = None) -> dict:
     """Settle under gravity: with a temporary global drag until the kinetic energy per grain is
-    below ``bed.settle_ke``, then without drag for ``bed.relax_time``. Returns a log."""
+    below ``bed.settle_ke``, then without drag for ``bed.relax_time``. Returns a log; the
+    final contact history (`Simulation.history`) is put into ``history_out`` if given."""
     settle_contact = contact
     if bed.settle_mu is not None:
         settle_contact = contact.model_copy(update={
@@ -154,6 +168,8 @@ def settle(state: State, bed: BedConfig, contact: ContactConfig, dt: float = 0.0
         nrelax -= k
         if progress:
             progress(state.time, _ke_per_grain(state, grains, ng))
+    if history_out is not None:
+        history_out.update(sim.history())
     return {"t_settle": t_drag, "ke_after_drag": ke_drag,
             "ke_final": _ke_per_grain(state, grains, ng), "t_total": state.time,
             "settle_wall_s": time.perf_counter() - t0, "steps": sim.steps,
@@ -217,19 +233,23 @@ def prepare_bed(cfg: ImpactConfig, cache_dir: str | Path | None = None, threads:
     path = bed_path(cache_dir, key)
     if use_cache and path.exists():
         try:
-            return Bed.load(path)
+            bed = Bed.load(path)
+            if not bed.needs_history:  # an old file of a frictional bed: settle it again
+                return bed
         except (OSError, ValueError, KeyError, InputError):
             pass  # unreadable cache entry: prepare again and overwrite it
     state = initial_state(cfg.bed)
+    history: dict = {}
     log = settle(state, cfg.bed, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin,
-                 threads=threads or cfg.run.threads, progress=progress)
+                 threads=threads or cfg.run.threads, progress=progress, history_out=history)
     state.vel[:] = 0.0  # the bed starts at rest; residual motion is reported in the stats
     state.omega[:] = 0.0
     state.time = 0.0
-    sim = Simulation(state, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin, threads=threads or cfg.run.threads)
+    sim = Simulation(state, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin,
+                     threads=threads or cfg.run.threads, history=history)
     stats = bed_statistics(state, sim.contacts(), cfg.bed.wall_diameter)
     stats.update(log)
-    bed = Bed(state, cfg.bed, cfg.contact, stats, key)
+    bed = Bed(state, cfg.bed, cfg.contact, stats, key, history)
     if use_cache:
         bed.save(path)
     return bed

@@ -17,7 +17,7 @@ from .bed import Bed, prepare_bed
 from ..kinds import GRAIN, INTRUDER
 from ..io.runfile import SERIES_COLUMNS, RunWriter
 from .simulation import Simulation
-from .writers import (CheckpointWriter, ImpactRecorder, Periodic, SnapshotWriter, StopAfterContact,
+from .writers import (CheckpointWriter, ContactWatcher, ImpactRecorder, Periodic, SnapshotWriter, StopAfterContact,
                       StopAtRest, StopWithoutContact, TimeInterval, series_arrays)
 from .state import State
 
@@ -72,6 +72,24 @@ def place_intruder(state: State, x0: float, radius: float, gap: float) -> tuple[
     return float(yc), surface
 
 
+def rest_depth(t, speed, z, rest_speed: float, rest_time: float) -> tuple[float, float]:
+    """Time and depth once the speed has stayed below ``rest_speed`` (d/tau_c) for
+    ``rest_time`` (tau_c), judged on the samples with t >= 0 (after first contact): the end
+    of the first such stretch of samples. (NaN, NaN) if the intruder never rests that long."""
+    t, speed, z = map(np.asarray, (t, speed, z))
+    slow = (speed < rest_speed) & (t >= 0)
+    since = math.nan
+    for k in range(len(t)):
+        if not slow[k]:
+            since = math.nan
+            continue
+        if math.isnan(since):
+            since = t[k]
+        if t[k] - since >= rest_time - 1e-9:
+            return float(t[k]), float(z[k])
+    return math.nan, math.nan
+
+
 def first_zero_crossing(t, v, z, t_from=0.0):
     """Time and depth where v first changes sign from > 0 to <= 0 after ``t_from``."""
     t, v, z = map(np.asarray, (t, v, z))
@@ -106,8 +124,9 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
     m_i = ic.mass_value
     idx = state.append(pos=(x0, yc), vel=(0.0, -ic.v0), omega=0.0, radius=R, mass=m_i,
                        kind=INTRUDER)
+    # the bed's springs (pairs of bed bodies, whose ids the appended intruder leaves alone)
     sim = Simulation(state, cfg.contact, dt=rc.dt, skin=rc.skin, skin_big=max(1.0, rc.skin),
-                     rebuild_every=rc.rebuild_every, threads=threads)
+                     rebuild_every=rc.rebuild_every, threads=threads, history=bed.history)
     units = UnitSystem(k_n=cfg.contact.k_n)
     e0 = sum(sim.energies().values())
     box = {"width": L, "surface_local": surface, "surface_height": bed.stats.get("surface_height"),
@@ -120,10 +139,11 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
     ckpt_path = out.with_suffix(".checkpoint.h5") if out is not None else None
 
     every = Periodic(rc.record_every)
-    recorder = ImpactRecorder(idx, R, m_i, e0, every)
+    watcher = ContactWatcher(idx, R)  # first contact on every step, not just recorded ones
+    recorder = ImpactRecorder(idx, R, m_i, e0, every, watcher)
     checkpoints = CheckpointWriter(ckpt_path, cfg.model_dump_json(),
                                    TimeInterval(rc.checkpoint_every, Periodic(rc.record_every)))
-    writers = [recorder]
+    writers = [watcher, recorder]
     if writer is not None:
         snapshots = SnapshotWriter(writer, TimeInterval(rc.snapshot_every, Periodic(rc.record_every)))
         writers.append(snapshots)
@@ -174,9 +194,20 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
 
 
 def _summary(series, sim, wall, cfg, bed, tc, m_i, surface) -> dict:
+    """The run's summary. Depths (d, down, from the intruder's lowest point at first contact)
+    and times (tau_c, from first contact), all from the recorded series:
+
+    - ``z_stop``, ``t_stop``: the first zero of v_z (the first stop; NaN if v_z never turns);
+    - ``z_rest``, ``t_rest``: once the speed has stayed below ``run.rest_speed`` for
+      ``run.rest_time`` (`rest_depth`; NaN if never);
+    - ``z_max``, ``t_max``: the deepest point after first contact; ``z_final``: the last row;
+      ``rebound = z_max - z_final``.
+    """
     t, z, vz = series["t"], series["z"], series["vz"]
     after = t >= 0
     t_stop, z_stop = first_zero_crossing(t, vz, z)
+    t_rest, z_rest = rest_depth(t, np.hypot(series["vx"], series["vy"]), z,
+                                cfg.run.rest_speed, cfg.run.rest_time)
     if after.any():
         k = np.argmax(np.where(after, z, -np.inf))
         z_max, t_max, z_final = float(z[k]), float(t[k]), float(z[-1])
@@ -184,7 +215,7 @@ def _summary(series, sim, wall, cfg, bed, tc, m_i, surface) -> dict:
         z_max = t_max = z_final = math.nan
     n = sim.state.n
     return {
-        "z_stop": z_stop, "t_stop": t_stop, "z_max": z_max, "t_max": t_max, "z_final": z_final,
+        "z_stop": z_stop, "t_stop": t_stop, "z_rest": z_rest, "t_rest": t_rest, "z_max": z_max, "t_max": t_max, "z_final": z_final,
         "rebound": z_max - z_final, "overshoot": bool(z_max - z_final > 0.05),
         "steps": sim.steps, "particles": n, "grains": int(np.count_nonzero(sim.state.kind == GRAIN)),
         "wall_s": wall, "particle_steps_per_s": n * sim.steps / wall if wall > 0 else math.nan,

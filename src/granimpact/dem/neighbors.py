@@ -2,7 +2,9 @@
 
 Builds the half `ContactList` (pairs i < j within r_i + r_j + skin; a larger skin for pairs
 with a large body such as the intruder) and carries each pair's tangential spring over from the
-previous list by partner id, so contact history survives every rebuild.
+previous list by pair of body ids, so contact history survives every rebuild and the
+appending of a body (ids of existing bodies never change). `pair_history` and
+`place_history` turn the springs into a (i, j, spring) list and back, for bed files.
 """
 
 from __future__ import annotations
@@ -119,10 +121,13 @@ def _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cel
 
 @nb.njit(parallel=True, cache=True)
 def _carry_springs(start, pj, ostart, oj, ospring):
+    """Springs of the new rows from the old list, matched by (i, j); bodies appended since
+    the old build (i beyond its rows) start without history."""
     n = start.shape[0] - 1
+    n_old = ostart.shape[0] - 1
     spring = np.zeros((pj.shape[0], 2))
     for i in nb.prange(n):
-        if ostart.shape[0] != start.shape[0]:
+        if i >= n_old:
             continue
         q = ostart[i]
         qe = ostart[i + 1]
@@ -134,6 +139,47 @@ def _carry_springs(start, pj, ostart, oj, ospring):
                 spring[p, 0] = ospring[q, 0]
                 spring[p, 1] = ospring[q, 1]
     return spring
+
+
+@nb.njit(cache=True)
+def _place(start, pj, spring, hi, hj, hs):
+    """Put the springs hs of the pairs (hi, hj), i < j, into their slots; returns how many
+    pairs had no slot (farther apart than the list's cut-off)."""
+    missing = 0
+    for a in range(hi.shape[0]):
+        i = hi[a]
+        found = False
+        if i < start.shape[0] - 1:
+            for p in range(start[i], start[i + 1]):
+                if pj[p] == hj[a]:
+                    spring[p, 0] = hs[a, 0]
+                    spring[p, 1] = hs[a, 1]
+                    found = True
+                    break
+        if not found:
+            missing += 1
+    return missing
+
+
+def pair_history(clist: ContactList) -> dict:
+    """The pairs with a nonzero tangential spring: {"i", "j" (int32, i < j), "spring" (P, 2),
+    in d}; the list-independent form of the contact history."""
+    keep = np.flatnonzero(np.any(clist.spring != 0.0, axis=1))
+    return {"i": clist.first()[keep].astype(np.int32), "j": clist.j[keep].astype(np.int32),
+            "spring": clist.spring[keep].copy()}
+
+
+def place_history(clist: ContactList, history: dict) -> int:
+    """Set the springs of ``history`` (as from `pair_history`) in ``clist``; returns the
+    number of pairs that are no longer neighbours (their springs are dropped)."""
+    hi = np.ascontiguousarray(history["i"], dtype=np.int64)
+    hj = np.ascontiguousarray(history["j"], dtype=np.int32)
+    hs = np.ascontiguousarray(history["spring"], dtype=np.float64).reshape(-1, 2)
+    if len(hi) != len(hj) or len(hi) != len(hs):
+        raise ValueError("contact history: i, j and spring must have the same length")
+    if len(hi) and (np.any(hi >= hj) or hi.min() < 0):
+        raise ValueError("contact history: pairs must have 0 <= i < j")
+    return int(_place(clist.start, clist.j, clist.spring, hi, hj, hs))
 
 
 @nb.njit(cache=True)
@@ -204,7 +250,7 @@ class NeighborSearch:
         cell_of, cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
         start, pj = _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
                                 items, ncx, ncy, xoffs, self.skin, self.skin_big)
-        if old is not None and len(old.start) == n + 1:
+        if old is not None and len(old.start) <= n + 1:
             spring = _carry_springs(start, pj, old.start, old.j, old.spring)
             builds = old.builds + 1
         else:

@@ -18,7 +18,7 @@ from . import kernels
 from ..kinds import GRAIN
 from .contact import ContactTable
 from .contact.timestep import check_timestep
-from .neighbors import NeighborSearch
+from .neighbors import NeighborSearch, pair_history, place_history
 from .state import State
 
 
@@ -38,13 +38,16 @@ class Simulation:
     a RuntimeWarning above their accuracy bound: `contact.timestep`), ``gravity`` in
     d/tau_c^2 (default from ``contact.k_n``), ``skin`` and ``skin_big`` (pairs with a large body) in d, ``drag`` a
     global velocity damping rate in 1/tau_c (bed settling only), ``rebuild_every`` 0 for
-    rebuilds on displacement or a fixed period in steps.
+    rebuilds on displacement only, or k > 0 for a rebuild every k steps and, in between,
+    whenever a body moved further than its limit since the last build (so no contact is
+    missed). ``history``: tangential springs to start from, as from `Simulation.history`
+    (e.g. a bed file's), matched to the contact list by pair of body ids.
     """
 
     def __init__(self, state: State, contact: ContactConfig, dt: float = 0.02,
                  gravity: float | None = None, skin: float = 0.3, skin_big: float = 1.0,
                  rebuild_every: int = 0, threads: int | None = 0, drag: float = 0.0,
-                 check_every: int = 100):
+                 check_every: int = 100, history: dict | None = None):
         if not dt > 0:
             raise InputError(f"run.dt = {dt} tau_c must be > 0")
         check_timestep(float(dt), state, contact)
@@ -63,17 +66,21 @@ class Simulation:
         self.steps = 0
         self.t_start = state.time  # time = t_start + steps * dt, free of accumulated round-off
         self.clist = None
-        self.refresh()
+        self.history_dropped = 0  # history pairs no longer within the list's cut-off
+        self.refresh(history)
 
     # -- set-up -------------------------------------------------------------------------
-    def refresh(self) -> None:
-        """Recompute derived per-body arrays and the contact list (after adding a body)."""
+    def refresh(self, history: dict | None = None) -> None:
+        """Recompute derived per-body arrays and the contact list (after appending a body:
+        the springs of the existing pairs are kept); ``history`` (see `history`) replaces the
+        springs of its pairs."""
         s = self.state
         self.inv_mass = s.inv_mass
         self.inv_inertia = s.inv_inertia
         self.is_big = s.radius > self.search.big_radius
-        self.clist = self.search.build(s, self.clist if self.clist is not None and
-                                       len(self.clist.start) == s.n + 1 else None)
+        self.clist = self.search.build(s, self.clist)
+        if history is not None:
+            self.history_dropped = place_history(self.clist, history)
         self.epair = np.zeros(self.clist.n_pairs)
         # forces of the current state: springs must not advance (no time passes here)
         self._forces(want_energy=True, spring_dt=0.0)
@@ -92,9 +99,14 @@ class Simulation:
                          self.drag, half_dt)
 
     def _needs_rebuild(self, moved: int) -> bool:
-        if self.rebuild_every:
-            return self.steps % self.rebuild_every == 0
-        return moved > 0
+        # the displacement test holds with a fixed period too: a body beyond its limit could
+        # reach a partner that is not in the list
+        return moved > 0 or (self.rebuild_every > 0 and self.steps % self.rebuild_every == 0)
+
+    def history(self) -> dict:
+        """The contact history: pairs (i < j, body ids) with a nonzero tangential spring and
+        their springs (d); give it to a later `Simulation` to continue with the same springs."""
+        return pair_history(self.clist)
 
     def set_contact(self, contact: ContactConfig) -> None:
         """Use the contact law of ``contact`` from the next step on (e.g. a bed settled with
@@ -110,7 +122,8 @@ class Simulation:
         ``writers`` have ``trigger(step, time)`` and ``write(sim)``; ``stops`` have ``trigger``
         and ``check(sim) -> reason or None`` (see `granimpact.dem.writers`). On a step where
         any of them fires, the elastic energy of that step is computed (``self.epair``) before
-        they are called: writers first, then the stop conditions.
+        they are called (unless all of them have ``needs_energy = False``): writers first,
+        then the stop conditions.
         """
         s = self.state
         # A pair is missed only if its two bodies together moved more than its skin: small
@@ -132,7 +145,8 @@ class Simulation:
                 fs = [c for c in stops if c.trigger(self.steps, s.time)]
             else:
                 fw = fs = ()
-            self._forces(bool(fw or fs), 0.5 * self.dt)
+            energy = any(getattr(a, "needs_energy", True) for a in (*fw, *fs))
+            self._forces(energy, 0.5 * self.dt)
             if self.check_every and self.steps % self.check_every == 0:
                 self.check_health()
             reason = self._act(fw, fs)

@@ -5,7 +5,9 @@ where any action fires the driver computes the elastic energy of that step first
 every firing writer (``write(sim)``) and every firing stop condition (``check(sim)``, which
 returns a reason string to stop, or None). `Simulation.run` returns the first reason.
 
-The impact writers (`ImpactRecorder`, `SnapshotWriter`, `CheckpointWriter`) and stop
+A writer or stop condition with ``needs_energy = False`` does not ask for the elastic energy.
+
+The impact writers (`ContactWatcher`, `ImpactRecorder`, `SnapshotWriter`, `CheckpointWriter`) and stop
 conditions (`StopAfterContact`, `StopAtRest`, `StopWithoutContact`) are composed by
 `granimpact.dem.impact.run_impact`; `Callback` and `StopWhen` wrap plain functions.
 """
@@ -81,24 +83,62 @@ class StopWhen:
 
 
 # -- the impact's writers --------------------------------------------------------------------
-class ImpactRecorder:
-    """One row of the intruder time series per firing (see `granimpact.io.runfile.SERIES_COLUMNS`);
-    notes the time of first contact (first nonzero contact force on the intruder)."""
+class ContactWatcher:
+    """Notes the first step with a nonzero contact force on body ``index``: its time
+    ``t_contact`` (tau_c) and the height ``y_ref`` (d) of the body's lowest point then.
 
-    def __init__(self, index: int, radius: float, mass: float, e0: float, trigger: Trigger):
+    It fires on every step until the contact is found, whatever the recording period, and
+    reads only that body's force (no energy), so it costs next to nothing; list it before the
+    writers and stops that use it."""
+
+    needs_energy = False
+
+    def __init__(self, index: int, radius: float):
+        self.index, self.radius = int(index), float(radius)
+        self.t_contact: float | None = None
+        self.y_ref: float | None = None
+
+    def trigger(self, step: int, time: float) -> bool:
+        return self.t_contact is None
+
+    def write(self, sim: Simulation) -> None:
+        f = sim.state.force[self.index]
+        if f[0] != 0.0 or f[1] != 0.0:
+            self.t_contact = sim.state.time
+            self.y_ref = sim.state.pos[self.index, 1] - self.radius
+
+
+class ImpactRecorder:
+    """One row of the intruder time series per firing (see `granimpact.io.runfile.SERIES_COLUMNS`).
+
+    First contact comes from ``watcher`` (a `ContactWatcher`, checked on every step); without
+    one it is noted on the recorded steps only."""
+
+    def __init__(self, index: int, radius: float, mass: float, e0: float, trigger: Trigger,
+                 watcher: ContactWatcher | None = None):
         self.index, self.radius, self.mass, self.e0 = index, float(radius), float(mass), e0
         self.trigger = trigger
         self.rows: list[tuple] = []
-        self.t_contact: float | None = None
-        self.y_ref: float | None = None
+        self.watcher = watcher if watcher is not None else ContactWatcher(index, radius)
+        self._own_watcher = watcher is None
+
+    @property
+    def t_contact(self) -> float | None:
+        """Time of first contact (tau_c), None before."""
+        return self.watcher.t_contact
+
+    @property
+    def y_ref(self) -> float | None:
+        """Height of the intruder's lowest point at first contact (d), None before."""
+        return self.watcher.y_ref
 
     def write(self, sim: Simulation) -> None:
         s, i = sim.state, self.index
         t = s.time
-        f = s.force[i]
         y_low = s.pos[i, 1] - self.radius
-        if self.t_contact is None and (f[0] != 0.0 or f[1] != 0.0):
-            self.t_contact, self.y_ref = t, y_low
+        if self._own_watcher and self.watcher.t_contact is None:
+            self.watcher.write(sim)
+        f = s.force[i]
         e = sim.energies()
         v = s.vel[i]
         self.rows.append((t, y_low, -v[1], sim.gravity - f[1] / self.mass, s.pos[i, 0], s.pos[i, 1],

@@ -1,4 +1,10 @@
-"""Bed files: a settled bed (bodies, its configs and statistics) in the bed cache."""
+"""Bed files: a settled bed (bodies, its configs and statistics) in the bed cache.
+
+Version 2 adds the contact history: the group ``contacts`` holds ``i``, ``j`` (body ids,
+i < j) and ``spring`` (P x 2, d) of every pair with a nonzero tangential spring, so a bed
+settled with static friction starts its impact with the springs that hold it up. Version 1
+files (no springs) are still read; their ``history`` is None.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +20,8 @@ from ..errors import InputError
 from ..fileio import atomic_path
 
 BED_FORMAT = "granimpact-bed"
-BED_VERSION = 1
+BED_VERSION = 2
+HISTORY_FIELDS = ("i", "j", "spring")
 BED_ARRAYS = ("pos", "vel", "omega", "radius", "mass", "kind")
 
 
@@ -31,8 +38,9 @@ def bed_path(cache_dir: str | Path | None, key: str) -> Path:
 
 
 def write_bed(path: str | Path, arrays: dict, width: float, bed_config: dict, contact_config: dict,
-              stats: dict, key: str) -> Path:
-    """Write a bed file atomically (``arrays``: the `BED_ARRAYS` per body)."""
+              stats: dict, key: str, history: dict | None = None) -> Path:
+    """Write a bed file atomically (``arrays``: the `BED_ARRAYS` per body; ``history``: the
+    contact history {"i", "j", "spring"}, None for none)."""
     path = Path(path)
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = BED_FORMAT
@@ -45,15 +53,31 @@ def write_bed(path: str | Path, arrays: dict, width: float, bed_config: dict, co
         f.attrs["provenance"] = json.dumps(provenance(), sort_keys=True)
         for name in BED_ARRAYS:
             f.create_dataset(name, data=np.asarray(arrays[name]), track_times=False)
+        g = f.create_group("contacts")
+        h = history or {"i": np.zeros(0, np.int32), "j": np.zeros(0, np.int32),
+                        "spring": np.zeros((0, 2))}
+        g.create_dataset("i", data=np.asarray(h["i"], np.int32), track_times=False)
+        g.create_dataset("j", data=np.asarray(h["j"], np.int32), track_times=False)
+        g.create_dataset("spring", data=np.asarray(h["spring"], np.float64).reshape(-1, 2),
+                         track_times=False)
     return path
 
 
 def read_bed(path: str | Path) -> dict:
-    """The contents of a bed file: arrays, width, bed_config, contact_config, stats, key."""
+    """The contents of a bed file: arrays, width, bed_config, contact_config, stats, key,
+    version and history (the contact history; None in a version-1 file)."""
     with h5py.File(path, "r") as f:
         if f.attrs.get("format") != BED_FORMAT:
             raise InputError(f"{path} is not a granimpact bed file")
+        version = int(f.attrs.get("version", 1))
+        if version > BED_VERSION:
+            raise InputError(f"{path}: bed file version {version} is newer than this "
+                             f"granimpact reads (<= {BED_VERSION})")
+        history = None
+        if version >= 2 and "contacts" in f:
+            history = {k: f["contacts"][k][()] for k in HISTORY_FIELDS}
         return {"arrays": {k: f[k][()] for k in BED_ARRAYS}, "width": float(f.attrs["width"]),
                 "bed_config": json.loads(f.attrs["bed_config"]),
                 "contact_config": json.loads(f.attrs["contact_config"]),
-                "stats": json.loads(f.attrs["stats"]), "key": str(f.attrs["key"])}
+                "stats": json.loads(f.attrs["stats"]), "key": str(f.attrs["key"]),
+                "version": version, "history": history}
