@@ -182,7 +182,8 @@ def register(app: typer.Typer) -> None:
             if e is not None or mu is not None:
                 raise InputError("--e and --mu set one pair: use them without --pair all")
             rows = pair_survey(cfg.contact, cfg.bed.polydispersity, cfg.intruder.diameter, speed=v, dt=dt)
-            keep = ("case", "requested_e", "restitution", "duration", "separated", "diameters")
+            keep = ("case", "requested_e", "restitution", "duration", "separated", "diameters",
+                    "note")
             summary = {"damping": cfg.contact.damping, "alpha": cfg.contact.alpha, "speed": v,
                        "dt": dt, "units": "duration tau_c, diameters d",
                        "pairs": [{k: r[k] for k in keep} for r in rows]}
@@ -191,7 +192,8 @@ def register(app: typer.Typer) -> None:
             else:
                 for r in summary["pairs"]:
                     console.print(f"{r['case']:22s} requested e {r['requested_e']:.3f}  measured "
-                                  f"{r['restitution']:.4f}  duration {r['duration']:.4f} tau_c")
+                                  f"{r['restitution']:.4f}  duration {r['duration']:.4f} tau_c"
+                                  + (f"  ({r['note']})" if r["note"] else ""))
             return
         target = pair if pair != "intruder" else "intruder"
         if e is not None:

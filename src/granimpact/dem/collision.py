@@ -113,7 +113,11 @@ def pair_survey(contact: ContactConfig, polydispersity: float = 0.2,
     """Head-on collisions of every pair kind: grain-grain for the smallest, mean and largest
     grains (diameters 1 -+ ``polydispersity``, in d), a mean grain against a wall particle and
     against an intruder of ``intruder_diameter`` d (mass = diameter^2, in m). Each result of
-    `binary_collision` gets a ``case`` name and the requested e of its pair."""
+    `binary_collision` gets a ``case`` name, the requested e of its pair and a ``note`` (None,
+    or why the time-step guard leaves the pair out: its damping mode gives less than half the
+    requested e however small dt is, see `granimpact.dem.contact.timestep`)."""
+    from .contact.timestep import UNREACHABLE
+
     r = float(polydispersity)
     cases = [("grain-grain smallest", "grain", (1 - r, 1 - r)),
              ("grain-grain mean", "grain", (1.0, 1.0)),
@@ -123,6 +127,11 @@ def pair_survey(contact: ContactConfig, polydispersity: float = 0.2,
     out = []
     for name, pair, diam in cases:
         res = binary_collision(contact, pair, speed=speed, diameters=diam, dt=dt)
-        res.update(case=name, diameters=list(diam), requested_e=contact.pair(pair).e)
+        e_req = contact.pair(pair).e
+        note = None
+        if res["restitution"] < UNREACHABLE * e_req or not res["separated"]:
+            note = (f"the {contact.damping!r} damping cannot reach e = {e_req:g} for this pair at "
+                    "any dt; the time-step accuracy guard ignores it")
+        res.update(case=name, diameters=list(diam), requested_e=e_req, note=note)
         out.append(res)
     return out

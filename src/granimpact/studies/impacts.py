@@ -107,9 +107,35 @@ def check_restitution(stats: pd.DataFrame) -> list[Check]:
 FRICTION_ORDER = ["mu0", "mu0.1-kin", "mu0.1-stat", "mu0.5-kin", "mu0.5-stat"]
 
 
+#: Suffix of the friction conditions whose bed was settled with the material's own friction
+#: (``bed.settle_mu = None``); the others are settled frictionless (the default,
+#: ``bed.settle_mu = 0``). mu = 0 gives the same bed either way, so it has no own variant.
+OWN = "-own"
+
+
 def check_friction(stats: pd.DataFrame) -> list[Check]:
     """Paper Fig. 'friction' (§3 items 24-26). ``stats`` indexed by condition key
-    (`FRICTION_ORDER`), columns z_max_mean, rebound_mean (and _std)."""
+    (`FRICTION_ORDER`, and optionally the same keys + `OWN` for beds settled with the
+    material's friction), columns z_max_mean, rebound_mean (and _std).
+
+    The checks on the frictionless-settled beds (same packing for both friction models, as
+    in the paper) decide; those on the own-friction beds (names ending in `OWN`) are reported
+    as informational: there the static-friction bed is looser, so bed structure and the
+    contact law change together."""
+    frictionless = stats.loc[[k for k in stats.index if not str(k).endswith(OWN)]]
+    out = _friction_checks(frictionless)
+    own = [k for k in stats.index if str(k).endswith(OWN)]
+    if own:
+        sub = stats.loc[own].rename(index=lambda k: k[: -len(OWN)])
+        if "mu0" in frictionless.index:  # the mu = 0 bed does not depend on the preparation
+            sub = pd.concat([frictionless.loc[["mu0"]], sub])
+        for c in _friction_checks(sub):
+            out.append(Check(c.name + OWN, "beds settled with the material's friction: "
+                             + c.statement, c.passed, c.detail, informational=True))
+    return out
+
+
+def _friction_checks(stats: pd.DataFrame) -> list[Check]:
     need = set(FRICTION_ORDER[1:])
     missing = need - set(stats.index)
     if missing:
@@ -252,19 +278,27 @@ def _friction_conditions(quick):
              {"color": "magenta", "ls": (0, (6, 2, 1, 2, 1, 2))}),
             ("mu0.5-kin", "μ = 0.5, k_t = 0", 0.5, 0.0, {"color": "black", "ls": "-"}),
             ("mu0.5-stat", "μ = 0.5, k_t = 0.8 k_n", 0.5, 0.8, {"color": "blue", "ls": "-."})]
-    return [Condition(k, lab, {"contact.grain.mu": mu, "contact.grain.kt_ratio": kt,
-                               "contact.intruder.mu": mu, "contact.intruder.kt_ratio": kt}, st)
-            for k, lab, mu, kt, st in spec]
+    out = []
+    for suffix, settle_mu, note, extra in (("", 0.0, "", {}),
+                                           (OWN, None, ", bed settled with μ", {"lw": 0.9})):
+        out += [Condition(k + suffix, lab + note,
+                          {"contact.grain.mu": mu, "contact.grain.kt_ratio": kt,
+                           "contact.intruder.mu": mu, "contact.intruder.kt_ratio": kt,
+                           "bed.settle_mu": settle_mu}, {**st, **extra})
+                for k, lab, mu, kt, st in spec if not (suffix and mu == 0.0)]
+    return out
 
 
 register(Study(
-    "friction", "Penetration depth for friction models and Coulomb thresholds at v0 = 0.7",
+    "friction", "Penetration depth for friction models and Coulomb thresholds at v0 = 0.7, "
+    "beds settled frictionless and with the material's friction",
     "Fig. friction",
     base=lambda quick: (_base(40, 24, 150, **{"intruder.v0": 0.7}) if quick
                         else _base(100, 60, **{"intruder.v0": 0.7})),
     conditions=_friction_conditions,
     checks=lambda stats, cfg: check_friction(stats),
-    condition_columns={"mu": "contact.grain.mu", "kt_ratio": "contact.grain.kt_ratio"}))
+    condition_columns={"mu": "contact.grain.mu", "kt_ratio": "contact.grain.kt_ratio",
+                       "settle_mu": "bed.settle_mu"}))
 
 
 # -- running a study -----------------------------------------------------------------------
@@ -307,7 +341,8 @@ def run_depth_study(name: str, out: str | Path | None = None, quick: bool = Fals
     key_of = {j.run_id: j.name.split("_")[0] for j in spec.jobs}
     res = res.assign(condition=res["run_id"].map(key_of))
     curves, first = mean_curves(res, out / "sweep", conds, spec.base.run.t_max)
-    res = res.assign(rebound_first=res["run_id"].map(first).astype(float))
+    res = res.assign(rebound_first=res["run_id"].map(first).astype(float),
+                     packing=res["bed_key"].map(lambda k: _bed_stat(cache_dir, k, "packing_fraction")))
     stats = condition_stats(res, conds, study)
     checks = study.checks(stats, spec.base) if len(stats) else [
         Check("runs", "the study's runs finished", False, "no run finished")]
@@ -321,6 +356,17 @@ def run_depth_study(name: str, out: str | Path | None = None, quick: bool = Fals
             "wall_s": time.perf_counter() - t0, "run_wall_s": float(res["wall_s"].sum()),
             "checks": [c.as_dict() for c in checks],
             "all_passed": bool(main) and all(c.passed for c in main)}
+
+
+def _bed_stat(cache_dir, key: str, name: str) -> float:
+    """A statistic of the cached bed ``key`` (NaN if the bed file is gone)."""
+    from ..io.bedfile import bed_path, read_bed
+
+    path = bed_path(cache_dir, key)
+    try:
+        return float(read_bed(path)["stats"].get(name, math.nan))
+    except (OSError, KeyError, ValueError, InputError):
+        return math.nan
 
 
 def _log_invocation(out: Path, wall_s: float, done: int) -> list[dict]:
@@ -350,7 +396,10 @@ def condition_stats(res: pd.DataFrame, conds: list[Condition], study: Study) -> 
                "n_failed": int(((res["condition"] == c.key) & (res["status"] != "ok")).sum())}
         for col, dotted in study.condition_columns.items():
             row[col] = g[dotted].iloc[0]
-        for m in ("z_max", "z_final", "rebound", "rebound_first", "z_stop", "t_max", "t_stop"):
+        for m in ("z_max", "z_final", "rebound", "rebound_first", "z_stop", "z_rest", "t_max",
+                  "t_stop", "t_rest", "packing"):
+            if m not in g:
+                continue
             x = g[m].astype(float)
             row[f"{m}_mean"], row[f"{m}_std"] = x.mean(), x.std(ddof=1) if len(x) > 1 else math.nan
             row[f"{m}_min"], row[f"{m}_max"] = x.min(), x.max()
@@ -446,6 +495,30 @@ def write_outputs(out: Path, study, spec, conds, stats, curves, checks, res, wal
             "results": str(out / "sweep" / "results.parquet")}
 
 
+def _preparation_table(stats: pd.DataFrame) -> list[str]:
+    """The friction conditions with both bed preparations side by side (mean over repeats)."""
+    def cell(key, col):
+        if key not in stats.index or f"{col}_mean" not in stats:
+            return "–"
+        v = stats.loc[key, f"{col}_mean"]
+        return f"{v:.3f}" if col == "packing" else f"{v:.2f}"
+
+    lines = ["", "## Bed preparation: settled frictionless vs with the material's friction", "",
+             "Depths in d (z_max: deepest point, z_rest: depth at rest, NaN if never at rest). "
+             "μ = 0 gives the same bed either way.", "",
+             "| condition | packing (μ=0 settle) | packing (own μ) | z_max (μ=0 settle) "
+             "| z_max (own μ) | z_rest (μ=0 settle) | z_rest (own μ) | z_final (μ=0 settle) "
+             "| z_final (own μ) |", "|---|---|---|---|---|---|---|---|---|"]
+    for k in FRICTION_ORDER:
+        if k not in stats.index:
+            continue
+        own = k + OWN if k != "mu0" else k
+        lines.append(f"| {stats.loc[k, 'label']} | " + " | ".join(
+            cell(key, col) for col in ("packing", "z_max", "z_rest", "z_final")
+            for key in (k, own)) + " |")
+    return lines
+
+
 def _report(study, spec, stats, checks, res, wall_s, quick, vary, timing=()) -> str:
     cfg = spec.base
     b, c, i = cfg.bed, cfg.contact, cfg.intruder
@@ -475,13 +548,17 @@ def _report(study, spec, stats, checks, res, wall_s, quick, vary, timing=()) -> 
               f"{100 * CLOSE:g} %, 'strongly reduced' <= {REDUCED:g} x. rebound = z_max - "
               "z_final; 'rise after 1st stop' = z_stop - min z(t > t_stop).", "",
               "## Per condition (mean ± std over repeats; depths in d, times in τ_c)", "",
-              "| condition | n | z_max | z_final | rebound | rise after 1st stop | z_stop | t_max "
-              "| overshoot frac |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "| condition | n | z_max | z_final | rebound | rise after 1st stop | z_stop | z_rest "
+              "| t_max | overshoot frac | bed packing |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, r in stats.iterrows():
+        z_rest = _pm(r, "z_rest") if "z_rest_mean" in r else "n/a"
+        packing = f"{r['packing_mean']:.3f}" if "packing_mean" in r else "n/a"
         lines.append(f"| {r['label']} | {int(r['n'])} | {_pm(r, 'z_max')} | {_pm(r, 'z_final')} | "
-                     f"{_pm(r, 'rebound')} | {_pm(r, 'rebound_first')} | {_pm(r, 'z_stop')} | {_pm(r, 't_max')} | "
-                     f"{r['overshoot_frac']:.2f} |")
+                     f"{_pm(r, 'rebound')} | {_pm(r, 'rebound_first')} | {_pm(r, 'z_stop')} | "
+                     f"{z_rest} | {_pm(r, 't_max')} | {r['overshoot_frac']:.2f} | {packing} |")
+    if study.name == "friction":
+        lines += _preparation_table(stats)
     failed = res[res["status"].isin(["error", "killed"])]
     if len(failed):
         lines += ["", "## Failed runs", ""]

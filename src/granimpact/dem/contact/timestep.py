@@ -11,6 +11,11 @@ taken at the largest overlap of a collision at the reference speed. Two bounds c
 * accuracy: the largest dt for which a binary collision integrated with that scheme rebounds
   with a restitution within 1 % of its dt -> 0 value, for each pair kind (for e < 0.05,
   within 5e-4).
+
+A pair whose damping mode cannot give it its requested e at any dt (its dt -> 0 restitution
+is below half the requested one, e.g. the paper's damping on the walls: overdamped, held by
+the attractive dashpot) is left out of the accuracy bound: a smaller dt would not help it.
+The accuracy warning is given once per process for each pair kind, parameters and dt.
 """
 
 from __future__ import annotations
@@ -26,22 +31,30 @@ from ...config import ContactConfig
 from ...errors import InputError
 from .damping import MODE_MASS_VELOCITY
 from .table import (ETA_T_RATIO, GRAIN, INTRUDER, P_ALPHA, P_DAMP, P_K, P_KT,
-                    P_MODE, WALL, ContactTable)
+                    P_MODE, WALL, ContactTable, pair_table)
 
 ACCURACY = 0.01  # relative restitution error of the accuracy bound
 E_FLOOR = 0.05  # below this e the error is judged in absolute terms (ACCURACY * E_FLOOR)
+UNREACHABLE = 0.5  # dt -> 0 restitution below this fraction of the requested e: out of reach
+_WARNED: set = set()  # (pair, its parameter row, dt) already warned about in this process
 
 
 @dataclass(frozen=True)
 class TimestepBounds:
     """``stability`` and ``accuracy`` (tau_c), the mode or pair that sets each, and the
-    per-pair details."""
+    per-pair details (``modes[name]``: m_eff, stable_normal, stable_tangential, accurate,
+    restitution (dt -> 0), requested_e, reachable)."""
 
     stability: float
     stability_mode: str
     accuracy: float
     accuracy_pair: str
     modes: dict = field(default_factory=dict)
+
+    @property
+    def unreachable(self) -> list[str]:
+        """Pairs whose damping mode misses their requested e at any dt (not in ``accuracy``)."""
+        return [n for n, m in self.modes.items() if not m["reachable"]]
 
 
 def _scheme_matrix(w2: float, c: float, dt: float) -> np.ndarray:
@@ -153,6 +166,7 @@ def timestep_bounds(contact: ContactConfig, masses: dict, speed: float = 1.0) ->
 def _bounds(contact_json: str, key: tuple, speed: float) -> TimestepBounds:
     cfg = ContactConfig.model_validate_json(contact_json)
     params = ContactTable(cfg).params
+    requested = {(a, b): pp.e for (a, b), pp in pair_table(cfg).items()}
     modes = {}
     stab, stab_mode = math.inf, "none"
     acc, acc_pair = math.inf, "none"
@@ -168,31 +182,47 @@ def _bounds(contact_json: str, key: tuple, speed: float) -> TimestepBounds:
         kt = row[P_KT] * xa1
         dt_t = stable_dt(kt / m_t, ETA_T_RATIO * eta / m_t) if kt > 0 else math.inf
         dt_acc, e_ref = _accurate_dt(k, alpha, mode, damp, m_eff, speed, min(dt_n, dt_t))
+        e_req = requested.get((a, b), requested.get((b, a), 0.0))
+        reachable = bool(e_ref >= UNREACHABLE * e_req)
         modes[name] = {"m_eff": m_eff, "stable_normal": dt_n, "stable_tangential": dt_t,
-                       "accurate": dt_acc, "restitution": e_ref}
+                       "accurate": dt_acc, "restitution": float(e_ref), "requested_e": e_req,
+                       "reachable": reachable}
         for dt_s, label in ((dt_n, f"{name} normal"), (dt_t, f"{name} tangential-rotational")):
             if dt_s < stab:
                 stab, stab_mode = dt_s, label
-        if dt_acc < acc:
+        if reachable and dt_acc < acc:
             acc, acc_pair = dt_acc, name
     return TimestepBounds(stab, stab_mode, acc, acc_pair, modes)
 
 
 def check_timestep(dt: float, state, contact: ContactConfig) -> None:
     """InputError for a dt (tau_c) above the stability bound of the pairs of ``state``; a
-    RuntimeWarning above their accuracy bound. The collision speed for alpha != 1 is the
-    fastest body's (at least 0.5 d/tau_c)."""
+    RuntimeWarning above the accuracy bound of a pair kind that can reach its e, naming the
+    pairs and the dt that meets 1 % (once per process for each pair, parameters and dt). The
+    collision speed for alpha != 1 is the fastest body's (at least 0.5 d/tau_c)."""
     speed = max(float(np.sqrt(np.max(np.sum(state.vel**2, axis=1)))) if state.n else 0.0, 0.5)
     b = timestep_bounds(contact, pair_masses(state), speed)
     if dt > b.stability:
         raise InputError(
             f"run.dt = {dt} tau_c is above the stability bound {b.stability:.4g} tau_c of the "
             f"stiffest contact mode ({b.stability_mode}); lower run.dt")
-    if dt > b.accuracy:
+    if dt <= b.accuracy:
+        return
+    params = ContactTable(contact).params
+    new = []
+    for name, (a, bb, _) in sorted(pair_masses(state).items()):
+        m = b.modes[name]
+        key = (name, params[a, bb].tobytes(), round(m["accurate"], 6), dt)
+        if m["reachable"] and dt > m["accurate"] and key not in _WARNED:
+            _WARNED.add(key)
+            new.append((name, m["accurate"]))
+    if new:
+        pairs = ", ".join(f"{n} (dt <= {d:.3g})" for n, d in new)
+        worst = min(d for _, d in new)
         warnings.warn(
-            f"run.dt = {dt} tau_c is above the accuracy bound {b.accuracy:.3g} tau_c of the "
-            f"{b.accuracy_pair} contacts: their restitution is off by more than 1 %",
-            RuntimeWarning, stacklevel=3)
+            f"run.dt = {dt} tau_c is above the accuracy bound of the {pairs} contacts: their "
+            f"restitution is off by more than 1 %; run.dt <= {worst:.3g} tau_c meets 1 % "
+            "(shown once per process)", RuntimeWarning, stacklevel=3)
 
 
 __all__ = ["check_timestep", "TimestepBounds", "timestep_bounds", "pair_masses", "stable_dt"]
