@@ -120,17 +120,21 @@ def test_frictional_bed_with_its_springs_stays_put(model1_bed):
     assert moved0 > 1e-2 and ke0 > 100 * ke
 
 
-def test_old_bed_file_without_springs_is_read_and_a_frictional_one_settled_again(tmp_path):
+def test_old_bed_file_without_springs_is_read_and_a_frictional_one_flagged(tmp_path):
+    """Version-2 files round-trip the history; a version-1 file is read without one, and a
+    frictional bed read so is flagged (`needs_history`: prepare_bed settles it again)."""
+    from granimpact.config import BedConfig
+
     rng = np.random.default_rng(0)
     n = 5
     state = State(pos=rng.random((n, 2)) * 5, vel=np.zeros((n, 2)), omega=np.zeros(n),
                   radius=np.full(n, 0.5), mass=np.ones(n), kind=np.zeros(n, np.int8), width=5.0)
-    cfg = gi.ImpactConfig.model_validate(dict(bed=dict(n=5, width=5.0, height=5.0)))
+    bed_cfg = BedConfig(n=5, width=5.0, height=5.0)
     hist = {"i": np.array([0, 1], np.int32), "j": np.array([2, 4], np.int32),
             "spring": np.array([[1e-3, -2e-3], [3e-4, 0.0]])}
     for model, needs in ((1, True), (2, False)):
-        contact = cfg.contact.with_model(model)
-        p = Bed(state, cfg.bed, contact, {"surface_height": 1.0}, "k", hist).save(
+        contact = ContactConfig().with_model(model)
+        p = Bed(state, bed_cfg, contact, {"surface_height": 1.0}, "k", hist).save(
             tmp_path / f"m{model}.h5")
         back = Bed.load(p)
         for k in ("i", "j", "spring"):

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from granimpact.errors import InputError
-from granimpact.studies.impacts import (FRICTION_ORDER, STUDIES, check_friction, check_restitution,
+from granimpact.studies.impacts import (FRICTION_ORDER, OWN, STUDIES, check_friction, check_restitution,
                                   check_speeds, grains_for, study_spec)
 
 
@@ -108,6 +108,33 @@ def test_friction_strongly_reduced_overshoot_passes_and_missing_condition_fails(
     assert len(out) == 1 and not out[0].passed and "mu0.5-stat" in out[0].detail
 
 
+def fr_both(z, reb, z_own, reb_own):
+    own = pd.DataFrame({"z_max_mean": z_own, "z_max_std": 0.3, "rebound_mean": reb_own,
+                        "rebound_std": 0.1}, index=[k + OWN for k in FRICTION_ORDER[1:]])
+    return pd.concat([fr_table(z, reb), own])
+
+
+def test_friction_checks_on_both_bed_preparations():
+    good = ([16, 14, 13.5, 12.5, 8.0], [1.5, 1.4, 1.3, 1.2, 0.05])
+    ch = by_name(check_friction(fr_both(*good, [14.5, 14.0, 13.0, 9.0], [1.4, 1.3, 1.2, 0.0])))
+    assert all(c.passed for c in ch.values()), [c.detail for c in ch.values()]
+    own = {n for n in ch if n.endswith(OWN)}
+    assert own == {"static_much_shallower_mu0.5-own", "close_mu0.1-own", "overshoot_removed-own",
+                   "caption_order-own"}
+    assert all(ch[n].informational for n in own)  # the frictionless beds decide
+    assert "beds settled with the material's friction" in ch["close_mu0.1-own"].statement
+    # the own-friction checks can fail without touching the frictionless ones
+    ch = by_name(check_friction(fr_both(*good, [14.5, 11.0, 12.5, 11.5], [1.4, 1.3, 1.2, 0.9])))
+    assert not ch["close_mu0.1-own"].passed and not ch["static_much_shallower_mu0.5-own"].passed
+    assert not ch["overshoot_removed-own"].passed
+    assert all(ch[n].passed for n in ("static_much_shallower_mu0.5", "close_mu0.1",
+                                      "overshoot_removed"))
+    # and the other way round
+    ch = by_name(check_friction(fr_both([16, 14, 13.5, 12.5, 11.5], good[1],
+                                        [14.5, 14.0, 13.0, 9.0], [1.4, 1.3, 1.2, 0.0])))
+    assert not ch["static_much_shallower_mu0.5"].passed and ch["static_much_shallower_mu0.5-own"].passed
+
+
 # -- study definitions ---------------------------------------------------------------------
 def test_registry_and_study_definitions():
     assert {"speeds", "restitution", "friction"} <= set(STUDIES)
@@ -125,7 +152,13 @@ def test_registry_and_study_definitions():
     assert sorted({j.config.contact.pair("intruder").e for j in sp.jobs}) == [0.1, 0.5, 0.9]
     assert {j.config.contact.wall.e for j in sp.jobs} == {0.1}
     _, sp, _ = study_spec("friction", vary="seed", repeats=2)
-    assert len(sp.jobs) == 10 and len({j.bed_key for j in sp.jobs}) == 10
+    # 5 conditions on frictionless-settled beds + 4 on beds settled with their own friction
+    # (mu = 0 has one bed either way), times 2 seeds
+    assert len(sp.jobs) == 18 and len({j.bed_key for j in sp.jobs}) == 18
+    prep = {(j.name.split("_")[0], j.config.bed.settle_mu) for j in sp.jobs}
+    assert prep == {("mu0", 0.0), ("mu0.1-kin", 0.0), ("mu0.1-stat", 0.0), ("mu0.5-kin", 0.0),
+                    ("mu0.5-stat", 0.0), ("mu0.1-kin-own", None), ("mu0.1-stat-own", None),
+                    ("mu0.5-kin-own", None), ("mu0.5-stat-own", None)}
     combos = {(j.config.contact.grain.mu, j.config.contact.grain.kt_ratio,
                j.config.contact.pair("intruder").mu, j.config.contact.pair("intruder").kt_ratio)
               for j in sp.jobs}
