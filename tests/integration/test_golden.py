@@ -60,6 +60,7 @@ def test_run_file_bit_identical(model, tmp_path):
     contact = cfg.contact.with_model(model).model_copy(update=FORMER_CONVENTIONS)
     cfg = cfg.model_copy(update={"contact": contact})
     bed = gi.prepare_bed(cfg, cache_dir=tmp_path / "beds", threads=1)
+    bed.history = None  # the former engine started the impact without the bed's springs
     new = gi.run_impact(cfg, out=tmp_path / f"model{model}.h5", bed=bed).path
     with h5py.File(DATA / f"golden_model{model}.h5", "r") as fo, h5py.File(new, "r") as fn:
         old_items, new_items = _walk(fo), _walk(fn)
