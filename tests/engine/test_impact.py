@@ -134,7 +134,10 @@ def test_rerun_gives_identical_physics(first_run, second_run):
     a, b = _contents(first_run[1]), _contents(second_run)
     sa, sb = json.loads(a.pop("@summary")), json.loads(b.pop("@summary"))
     assert _differences(a, b) == []
-    assert {k for k in sa if sa[k] != sb[k]} <= TIMING_KEYS
+    def same(x, y):  # NaN (e.g. z_rest of a run that never rests) equals NaN here
+        return x == y or (isinstance(x, float) and isinstance(y, float) and x != x and y != y)
+
+    assert {k for k in sa if not same(sa[k], sb[k])} <= TIMING_KEYS
     csv_a = first_run[1].with_suffix(".csv").read_bytes()
     assert csv_a == second_run.with_suffix(".csv").read_bytes()
 
