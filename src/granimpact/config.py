@@ -180,8 +180,10 @@ class RunConfig(_Strict):
         2000.0, gt=0.0, description="give up if no contact by this time after launch, in tau_c"
     )
     stop_at_rest: bool = Field(False, description="stop once the intruder has been at rest for rest_time")
-    rest_speed: float = Field(1e-3, gt=0.0, description="intruder speed below which it is at rest, in d/tau_c")
-    rest_time: float = Field(50.0, gt=0.0, description="time at rest before stopping, in tau_c")
+    rest_speed: float = Field(1e-3, gt=0.0, description="intruder speed below which it is at rest "
+                              "(for stop_at_rest and the summary's z_rest), in d/tau_c")
+    rest_time: float = Field(50.0, gt=0.0, description="time at rest before stopping, and before "
+                             "z_rest is taken, in tau_c")
     record_every: int = Field(1, ge=1, description="record the intruder time series every k steps")
     snapshot_every: float = Field(
         20.0, gt=0.0, description="time between snapshots of all grains and contacts, in tau_c"
@@ -191,7 +193,8 @@ class RunConfig(_Strict):
     )
     skin: float = Field(0.3, gt=0.0, le=2.0, description="neighbour-list skin, in d")
     rebuild_every: int = Field(
-        0, ge=0, description="rebuild the neighbour list every k steps; 0 = when any particle moved skin/2"
+        0, ge=0, description="rebuild the neighbour list every k steps and whenever a particle moved "
+        "skin/2; 0 = only when a particle moved skin/2"
     )
     threads: int = Field(0, ge=0, description="numba threads; 0 = all cores")
 
