@@ -79,7 +79,8 @@ def model1_bed(tmp_path_factory):
 
 
 def _leave_alone(bed: Bed, cfg, history, t=100.0):
-    """Max grain displacement (d) and max kinetic energy per grain (m d^2/tau_c^2) of the bed
+    """Max grain displacement (d) and kinetic energy per grain (m d^2/tau_c^2), the largest
+    over time, of the bed
     left alone for ``t`` tau_c (intruder 30 d above the surface, at rest, falling freely)."""
     s = bed.state.copy()
     g = s.kind == GRAIN
@@ -90,15 +91,16 @@ def _leave_alone(bed: Bed, cfg, history, t=100.0):
                      history=history)
     g = s.kind == GRAIN
     x0 = s.pos[g].copy()
-    ke = []
-    for _ in range(int(round(t / 5.0))):
+    ke, moved = [], []
+    for _ in range(int(round(t / 5.0))):  # sampled every 5 tau_c
         sim.run(int(round(5.0 / cfg.run.dt)))
         ke.append(0.5 * np.sum(s.mass[g] * np.sum(s.vel[g] ** 2, axis=1)) / g.sum())
-    d = s.pos[g] - x0
-    d[:, 0] -= s.width * np.round(d[:, 0] / s.width)
+        d = s.pos[g] - x0
+        d[:, 0] -= s.width * np.round(d[:, 0] / s.width)
+        moved.append(np.hypot(*d.T).max())
     # the intruder must not have reached the bed (free fall of 0.5 g t^2 < 30 d)
     assert s.pos[-1, 1] - 2.0 > top + 1.0
-    return float(np.hypot(*d.T).max()), float(max(ke))
+    return float(max(moved)), float(max(ke))
 
 
 @pytest.mark.slow
@@ -111,7 +113,7 @@ def test_frictional_bed_with_its_springs_stays_put(model1_bed):
     moved0, ke0 = _leave_alone(bed, cfg, None)  # the same bed with its springs dropped
     print(f"with springs: max displacement {moved:.3g} d, max KE/grain {ke:.3g}; "
           f"without: {moved0:.3g} d, {ke0:.3g}")
-    # limit 1e-3 d in 100 tau_c (measured 6.6e-4 d); KE at rest level: within 10x the
+    # limit 1e-3 d in 100 tau_c (measured at most 6.6e-4 d); KE at rest level: within 10x the
     # settling criterion 1e-10 (measured max 1.3e-10)
     assert moved < 1e-3
     assert ke < 10 * cfg.bed.settle_ke
