@@ -9,6 +9,8 @@ seeds), followed by an analysis that writes, into the study folder:
 - ``report.md``: the trend checks (PASS/FAIL with their numbers) and the table;
 - ``sweep/``: the sweep folder (run files, results.parquet/csv).
 
+The figure and the report are written by `granimpact.studies.impacts_report`.
+
 Studies live in a registry (`STUDIES`, `register`) so that new ones can be added. The check
 functions take the per-condition table and return `Check` objects; their thresholds are the
 module constants below (depths in d, speeds in d/tau_c).
@@ -28,8 +30,7 @@ import pandas as pd
 from ..config import ImpactConfig
 from ..errors import InputError
 from .registry import STUDIES, Check, register
-from .._util.plotting import new_figure, save
-from ..fileio import atomic_path, write_text_atomic
+from ..fileio import write_text_atomic
 from ..sweep import SweepSpec, apply_params, build_jobs, run_sweep
 
 #: Impacts with v0 <= SLOW_V count as slow, v0 >= FAST_V as fast (d/tau_c).
@@ -107,9 +108,35 @@ def check_restitution(stats: pd.DataFrame) -> list[Check]:
 FRICTION_ORDER = ["mu0", "mu0.1-kin", "mu0.1-stat", "mu0.5-kin", "mu0.5-stat"]
 
 
+#: Suffix of the friction conditions whose bed was settled with the material's own friction
+#: (``bed.settle_mu = None``); the others are settled frictionless (the default,
+#: ``bed.settle_mu = 0``). mu = 0 gives the same bed either way, so it has no own variant.
+OWN = "-own"
+
+
 def check_friction(stats: pd.DataFrame) -> list[Check]:
     """Paper Fig. 'friction' (§3 items 24-26). ``stats`` indexed by condition key
-    (`FRICTION_ORDER`), columns z_max_mean, rebound_mean (and _std)."""
+    (`FRICTION_ORDER`, and optionally the same keys + `OWN` for beds settled with the
+    material's friction), columns z_max_mean, rebound_mean (and _std).
+
+    The checks on the frictionless-settled beds (same packing for both friction models, as
+    in the paper) decide; those on the own-friction beds (names ending in `OWN`) are reported
+    as informational: there the static-friction bed is looser, so bed structure and the
+    contact law change together."""
+    frictionless = stats.loc[[k for k in stats.index if not str(k).endswith(OWN)]]
+    out = _friction_checks(frictionless)
+    own = [k for k in stats.index if str(k).endswith(OWN)]
+    if own:
+        sub = stats.loc[own].rename(index=lambda k: k[: -len(OWN)])
+        if "mu0" in frictionless.index:  # the mu = 0 bed does not depend on the preparation
+            sub = pd.concat([frictionless.loc[["mu0"]], sub])
+        for c in _friction_checks(sub):
+            out.append(Check(c.name + OWN, "beds settled with the material's friction: "
+                             + c.statement, c.passed, c.detail, informational=True))
+    return out
+
+
+def _friction_checks(stats: pd.DataFrame) -> list[Check]:
     need = set(FRICTION_ORDER[1:])
     missing = need - set(stats.index)
     if missing:
@@ -252,19 +279,27 @@ def _friction_conditions(quick):
              {"color": "magenta", "ls": (0, (6, 2, 1, 2, 1, 2))}),
             ("mu0.5-kin", "μ = 0.5, k_t = 0", 0.5, 0.0, {"color": "black", "ls": "-"}),
             ("mu0.5-stat", "μ = 0.5, k_t = 0.8 k_n", 0.5, 0.8, {"color": "blue", "ls": "-."})]
-    return [Condition(k, lab, {"contact.grain.mu": mu, "contact.grain.kt_ratio": kt,
-                               "contact.intruder.mu": mu, "contact.intruder.kt_ratio": kt}, st)
-            for k, lab, mu, kt, st in spec]
+    out = []
+    for suffix, settle_mu, note, extra in (("", 0.0, "", {}),
+                                           (OWN, None, ", bed settled with μ", {"lw": 0.9})):
+        out += [Condition(k + suffix, lab + note,
+                          {"contact.grain.mu": mu, "contact.grain.kt_ratio": kt,
+                           "contact.intruder.mu": mu, "contact.intruder.kt_ratio": kt,
+                           "bed.settle_mu": settle_mu}, {**st, **extra})
+                for k, lab, mu, kt, st in spec if not (suffix and mu == 0.0)]
+    return out
 
 
 register(Study(
-    "friction", "Penetration depth for friction models and Coulomb thresholds at v0 = 0.7",
+    "friction", "Penetration depth for friction models and Coulomb thresholds at v0 = 0.7, "
+    "beds settled frictionless and with the material's friction",
     "Fig. friction",
     base=lambda quick: (_base(40, 24, 150, **{"intruder.v0": 0.7}) if quick
                         else _base(100, 60, **{"intruder.v0": 0.7})),
     conditions=_friction_conditions,
     checks=lambda stats, cfg: check_friction(stats),
-    condition_columns={"mu": "contact.grain.mu", "kt_ratio": "contact.grain.kt_ratio"}))
+    condition_columns={"mu": "contact.grain.mu", "kt_ratio": "contact.grain.kt_ratio",
+                       "settle_mu": "bed.settle_mu"}))
 
 
 # -- running a study -----------------------------------------------------------------------
@@ -307,11 +342,14 @@ def run_depth_study(name: str, out: str | Path | None = None, quick: bool = Fals
     key_of = {j.run_id: j.name.split("_")[0] for j in spec.jobs}
     res = res.assign(condition=res["run_id"].map(key_of))
     curves, first = mean_curves(res, out / "sweep", conds, spec.base.run.t_max)
-    res = res.assign(rebound_first=res["run_id"].map(first).astype(float))
+    res = res.assign(rebound_first=res["run_id"].map(first).astype(float),
+                     packing=res["bed_key"].map(lambda k: _bed_stat(cache_dir, k, "packing_fraction")))
     stats = condition_stats(res, conds, study)
     checks = study.checks(stats, spec.base) if len(stats) else [
         Check("runs", "the study's runs finished", False, "no run finished")]
     timing = _log_invocation(out, time.perf_counter() - t0, outcome.counts.get("done", 0))
+    from .impacts_report import write_outputs
+
     files = write_outputs(out, study, spec, conds, stats, curves, checks, res,
                           wall_s=time.perf_counter() - t0, quick=quick, vary=vary, timing=timing)
     main = [c for c in checks if not c.informational]
@@ -321,6 +359,17 @@ def run_depth_study(name: str, out: str | Path | None = None, quick: bool = Fals
             "wall_s": time.perf_counter() - t0, "run_wall_s": float(res["wall_s"].sum()),
             "checks": [c.as_dict() for c in checks],
             "all_passed": bool(main) and all(c.passed for c in main)}
+
+
+def _bed_stat(cache_dir, key: str, name: str) -> float:
+    """A statistic of the cached bed ``key`` (NaN if the bed file is gone)."""
+    from ..io.bedfile import bed_path, read_bed
+
+    path = bed_path(cache_dir, key)
+    try:
+        return float(read_bed(path)["stats"].get(name, math.nan))
+    except (OSError, KeyError, ValueError, InputError):
+        return math.nan
 
 
 def _log_invocation(out: Path, wall_s: float, done: int) -> list[dict]:
@@ -350,7 +399,10 @@ def condition_stats(res: pd.DataFrame, conds: list[Condition], study: Study) -> 
                "n_failed": int(((res["condition"] == c.key) & (res["status"] != "ok")).sum())}
         for col, dotted in study.condition_columns.items():
             row[col] = g[dotted].iloc[0]
-        for m in ("z_max", "z_final", "rebound", "rebound_first", "z_stop", "t_max", "t_stop"):
+        for m in ("z_max", "z_final", "rebound", "rebound_first", "z_stop", "z_rest", "t_max",
+                  "t_stop", "t_rest", "packing"):
+            if m not in g:
+                continue
             x = g[m].astype(float)
             row[f"{m}_mean"], row[f"{m}_std"] = x.mean(), x.std(ddof=1) if len(x) > 1 else math.nan
             row[f"{m}_min"], row[f"{m}_max"] = x.min(), x.max()
@@ -390,102 +442,3 @@ def first_rebound(t, z, t_stop, z_stop) -> float:
         return math.nan
     after = t > t_stop
     return float(max(0.0, z_stop - z[after].min())) if after.any() else 0.0
-
-
-def plot_study(study, conds, curves, stats, cfg: ImpactConfig, quick=False):
-    fig = new_figure(figsize=(6.0, 4.2))
-    ax = fig.add_subplot()
-    t = curves["t"].to_numpy()
-    for c in conds:
-        if f"{c.key}:mean" not in curves:
-            continue
-        m, s = curves[f"{c.key}:mean"].to_numpy(), curves[f"{c.key}:std"].to_numpy()
-        st = {"lw": 1.6, **c.style}
-        n = int(stats.loc[c.key, "n"]) if c.key in stats.index else 0
-        ax.plot(t, m, label=f"{c.label} (n = {n})", **st)
-        ax.fill_between(t, m - s, m + s, color=st.get("color"), alpha=0.18, lw=0)
-    D = cfg.intruder.diameter
-    ax.axhline(D, color="0.4", lw=0.8, ls=(0, (2, 3)))
-    ax.text(t[0], D, f"  z = D_i = {D:g} d", va="bottom", ha="left", fontsize=8, color="0.3")
-    ax.axhline(0, color="0.6", lw=0.6)
-    if study.name == "speeds" and len(conds) > 1:
-        k = int(0.55 * (len(t) - 1))
-        first, last = f"{conds[0].key}:mean", f"{conds[-1].key}:mean"
-        if first in curves and last in curves:
-            ax.annotate("", xy=(t[k], curves[last].iloc[k]), xytext=(t[k], curves[first].iloc[k]),
-                        arrowprops={"arrowstyle": "->", "color": "0.2"})
-            ax.text(t[k], 0.5 * (curves[first].iloc[k] + curves[last].iloc[k]), "  v0 rising",
-                    fontsize=8)
-    ax.set_xlabel("t [τ_c] (from first contact)")
-    ax.set_ylabel("z [d] (depth of the intruder's lowest point, down)")
-    ax.invert_yaxis()
-    ax.set_xlim(t[0], t[-1])
-    b = cfg.bed
-    ax.set_title(f"{study.title}{' (quick)' if quick else ''}\n"
-                 f"{b.n} grains, {b.width:g} x {b.height:g} d, D_i = {D:g} d, "
-                 f"r = {b.polydispersity:g}, k_n = {cfg.contact.k_n:g}", fontsize=9)
-    ax.legend(frameon=False, fontsize=8, loc="best")
-    return fig
-
-
-def write_outputs(out: Path, study, spec, conds, stats, curves, checks, res, wall_s, quick,
-                  vary, timing=()) -> dict:
-    name = study.name
-    fig = plot_study(study, conds, curves, stats, spec.base, quick)
-    (png,) = save(fig, out / name, ("png",), dpi=150)
-    (pdf,) = save(fig, out / name, ("pdf",), dpi=None)
-    table, ctable = out / f"{name}.csv", out / f"{name}-curves.csv"
-    with atomic_path(table) as tmp:
-        stats.to_csv(tmp)
-    with atomic_path(ctable) as tmp:
-        curves.to_csv(tmp, index=False, float_format="%.6g")
-    report = out / "report.md"
-    write_text_atomic(report, _report(study, spec, stats, checks, res, wall_s, quick, vary, timing))
-    return {"figure_png": str(png), "figure_pdf": str(pdf), "table": str(table),
-            "curves": str(ctable), "report": str(report),
-            "results": str(out / "sweep" / "results.parquet")}
-
-
-def _report(study, spec, stats, checks, res, wall_s, quick, vary, timing=()) -> str:
-    cfg = spec.base
-    b, c, i = cfg.bed, cfg.contact, cfg.intruder
-    ok = res[res["status"] == "ok"]
-    lines = [f"# Reproduction: {study.name}{' (quick)' if quick else ''} — paper {study.paper_figure}",
-             "", study.title + ".", "",
-             f"- bed: {b.n} grains, box {b.width:g} x {b.height:g} d, r = {b.polydispersity:g}, "
-             f"seed {b.seed}; k_n = {c.k_n:g}, alpha = {c.alpha:g}, damping '{c.damping}'",
-             f"- grains (unless varied): e = {c.grain.e:g}, mu = {c.grain.mu:g}, "
-             f"k_t/k_n = {c.grain.kt_ratio:g}; walls e = {c.wall.e:g}, mu = {c.wall.mu:g}",
-             f"- intruder: D_i = {i.diameter:g} d, mass {i.mass_value:g} m, v0 = {i.v0:g} d/τ_c "
-             f"(unless varied); t_max = {cfg.run.t_max:g} τ_c, dt = {cfg.run.dt:g} τ_c",
-             f"- repeats per condition: {len(spec.jobs) // max(1, len(spec.jobs) and len({j.name.split('_')[0] for j in spec.jobs}))} "
-             f"({'drop positions x = ' if vary == 'x' else 'bed seeds '}"
-             f"{sorted({j.params.get('intruder.x', j.params.get('bed.seed')) for j in spec.jobs})}); "
-             f"spread = ±1 sample std",
-             f"- runs: {len(res)} planned, {len(ok)} ok, "
-             f"{int(res['status'].isin(['error', 'killed']).sum())} failed, "
-             f"{int((res['status'] == 'pending').sum())} pending",
-             f"- wall time: {sum(x['wall_s'] for x in timing) or wall_s:.0f} s over "
-             f"{max(1, len(timing))} invocation(s) (this one {wall_s:.0f} s); sum of run wall "
-             f"times {res['wall_s'].sum():.0f} s (beds not included)", "",
-             "## Trend checks", ""]
-    lines += [ch.markdown() for ch in checks]
-    lines += ["", f"Thresholds: slow v0 <= {SLOW_V:g}, fast v0 >= {FAST_V:g}, overshoot when the mean "
-              f"rebound > {OVERSHOOT_MIN:g} d, 'much shallower' > {100 * MUCH:g} %, 'close' < "
-              f"{100 * CLOSE:g} %, 'strongly reduced' <= {REDUCED:g} x. rebound = z_max - "
-              "z_final; 'rise after 1st stop' = z_stop - min z(t > t_stop).", "",
-              "## Per condition (mean ± std over repeats; depths in d, times in τ_c)", "",
-              "| condition | n | z_max | z_final | rebound | rise after 1st stop | z_stop | t_max "
-              "| overshoot frac |",
-              "|---|---|---|---|---|---|---|---|---|"]
-    for key, r in stats.iterrows():
-        lines.append(f"| {r['label']} | {int(r['n'])} | {_pm(r, 'z_max')} | {_pm(r, 'z_final')} | "
-                     f"{_pm(r, 'rebound')} | {_pm(r, 'rebound_first')} | {_pm(r, 'z_stop')} | {_pm(r, 't_max')} | "
-                     f"{r['overshoot_frac']:.2f} |")
-    failed = res[res["status"].isin(["error", "killed"])]
-    if len(failed):
-        lines += ["", "## Failed runs", ""]
-        lines += [f"- `{r['run_id']}`: {r['status']}: {r['error']}" for _, r in failed.iterrows()]
-    lines += ["", f"Figure: `{study.name}.png` / `.pdf`; table `{study.name}.csv`; curves "
-              f"`{study.name}-curves.csv`; all runs `sweep/results.parquet`.", ""]
-    return "\n".join(lines)
