@@ -16,11 +16,12 @@ Opt = typer.Option
 CONFIG_HELP = "TOML file holding any of the sections [bed], [contact], [intruder], [run]; flags override it."
 
 
-def build_config(config: Optional[Path] = None, **flags):
-    """ImpactConfig from an optional TOML file, then the CLI flags that were given."""
+def build_config(config: Optional[Path] = None, base: dict | None = None, **flags):
+    """ImpactConfig from an optional TOML file (or ``base``, a config dict), then the CLI
+    flags that were given."""
     from ..config import ImpactConfig, load_toml, set_path
 
-    cfg = load_toml(config) if config else ImpactConfig()
+    cfg = load_toml(config) if config else (ImpactConfig.model_validate(base) if base else ImpactConfig())
     model = flags.pop("model", None)
     if model is not None:
         cfg = cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
@@ -68,6 +69,14 @@ def _bed(cfg, cache, threads, quiet=False):
         bed = prepare_bed(cfg, cache_dir=cache, threads=threads, progress=cb)
         prog.update(task, completed=1.0)
     return bed, path, cached
+
+
+def _emit_impact(res, as_json: bool) -> None:
+    s = dict(res.summary)
+    s["path"] = str(res.path)
+    s["csv"] = str(Path(res.path).with_suffix(".csv"))
+    s["units"] = "lengths d, times tau_c"
+    emit(s, as_json, "impact")
 
 
 def register(app: typer.Typer) -> None:
@@ -123,12 +132,48 @@ def register(app: typer.Typer) -> None:
         cache: Optional[Path] = Opt(None, help="bed cache folder"),
         out: Path = Opt(Path("runs"), "--out", help="folder for the run file (.h5) and its CSV"),
         name: Optional[str] = Opt(None, help="run file name without extension (default impact-<config hash>)"),
+        resume: Optional[Path] = Opt(None, "--resume", help="carry on an interrupted run from its latest checkpoint: the run file path (.h5) it was writing, or its .checkpoint.h5; the result is bit-identical to an uninterrupted run; other flags are not allowed"),
+        from_run: Optional[Path] = Opt(None, "--from", help="start a new run from a snapshot of this run file (with --snapshot); its config unless flags override it; springs start at zero (snapshots hold none), so this is a new run, not a continuation"),
+        snapshot: Optional[int] = Opt(None, "--snapshot", help="snapshot index of --from, in [0, number of snapshots)"),
         as_json: bool = Opt(False, "--json", help=JSON_HELP),
     ):
         """Drop a disk intruder on a settled bed; write a run file and print the summary:
         z_stop, z_max, z_final [d], t_stop [tau_c], speed in particle-steps/s."""
         from ..config import config_hash
         from ..dem.impact import run_impact
+        from ..errors import InputError
+
+        given = {k: v for k, v in dict(config=config, v0=v0, model=model, e=e, mu=mu, alpha=alpha, x=x,
+                 diameter=diameter, mass=mass, t_max=t_max, dt=dt, record_every=record_every,
+                 snapshot_every=snapshot_every, stop_at_rest=stop_at_rest, n=n, width=width,
+                 height=height, seed=seed, name=name, from_run=from_run, snapshot=snapshot).items()
+                 if v is not None}
+        if resume is not None:
+            if given:
+                flags = ", ".join("--" + k.replace("_", "-") for k in given)
+                raise InputError(f"--resume continues a run with its own config: drop {flags}")
+            with _progress("impact (resumed)", not as_json) as prog:
+                task = prog.add_task("impact", total=1.0)
+                res = run_impact(resume=resume, threads=threads,
+                                 progress=lambda f: prog.update(task, completed=f))
+            _emit_impact(res, as_json)
+            return
+        if (from_run is None) != (snapshot is None):
+            raise InputError("--from and --snapshot go together")
+        if from_run is not None:
+            from ..io.runfile import load_run
+
+            base = load_run(from_run).config
+            cfg = build_config(config, **{k: v for k, v in given.items() if k not in
+                                          ("config", "name", "from_run", "snapshot")},
+                               threads=threads, base=base)
+            path = Path(out) / f"{name or Path(from_run).stem + f'-from-{snapshot}'}.h5"
+            with _progress("impact", not as_json) as prog:
+                task = prog.add_task("impact", total=1.0)
+                res = run_impact(cfg, out=path, start_from=(from_run, snapshot),
+                                 progress=lambda f: prog.update(task, completed=f))
+            _emit_impact(res, as_json)
+            return
 
         cfg = build_config(config, v0=v0, model=model, e=e, mu=mu, alpha=alpha, x=x,
                            diameter=diameter, mass=mass, t_max=t_max, dt=dt,
@@ -140,11 +185,7 @@ def register(app: typer.Typer) -> None:
         with _progress("impact", not as_json) as prog:
             task = prog.add_task("impact", total=1.0)
             res = run_impact(cfg, out=path, bed=bed, progress=lambda f: prog.update(task, completed=f))
-        s = dict(res.summary)
-        s["path"] = str(path)
-        s["csv"] = str(path.with_suffix(".csv"))
-        s["units"] = "lengths d, times tau_c"
-        emit(s, as_json, "impact")
+        _emit_impact(res, as_json)
 
     @app.command("contact-check")
     def contact_check(

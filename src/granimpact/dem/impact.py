@@ -11,7 +11,8 @@ import numpy as np
 import pandas as pd
 
 from ..config import ImpactConfig
-from ..errors import SimulationBlowup
+from ..errors import InputError, SimulationBlowup
+from ..io.checkpoint import SnapshotSpool, checkpoint_path, read_checkpoint, spool_path
 from ..units import UnitSystem
 from .bed import Bed, prepare_bed
 from ..kinds import GRAIN, INTRUDER
@@ -83,16 +84,58 @@ def first_zero_crossing(t, v, z, t_from=0.0):
     return float(t[k] + w * (t[k + 1] - t[k])), float(z[k] + w * (z[k + 1] - z[k]))
 
 
-def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None = None, cache_dir: str | Path | None = None,
-               threads: int | None = None, progress=None, csv: bool = True) -> ImpactResult:
+@dataclass
+class _Session:
+    """One impact being integrated: the driver, its writers and stop conditions, and what the
+    summary needs besides the series."""
+
+    cfg: ImpactConfig
+    sim: Simulation
+    recorder: ImpactRecorder
+    writers: list
+    stops: list
+    checkpoints: CheckpointWriter
+    snapshots: SnapshotWriter | None
+    run_writer: RunWriter | None
+    out: Path | None
+    context: dict  # index, radius, mass, surface, box, bed_key, surface_height (JSON values)
+    resumed: bool = False
+
+    @property
+    def ckpt_path(self) -> Path | None:
+        return checkpoint_path(self.out) if self.out is not None else None
+
+
+def run_impact(cfg: ImpactConfig | None = None, out: str | Path | None = None, bed: Bed | None = None,
+               cache_dir: str | Path | None = None, threads: int | None = None, progress=None,
+               csv: bool = True, resume: str | Path | None = None,
+               start_from: tuple[str | Path, int] | None = None) -> ImpactResult:
     """Drop the intruder of ``cfg`` on its bed and integrate until ``cfg.run.t_max`` after
     first contact (or rest, if ``cfg.run.stop_at_rest``).
 
     ``out``: run-file path (``.h5``; a CSV of the series is written beside it) or None to keep
-    the result in memory. ``progress(fraction)`` is called now and then. On a blow-up
-    (SimulationBlowup) the run file is not written and the last good checkpoint is kept in
-    ``<out>.checkpoint.h5``.
+    the result in memory. ``progress(fraction)`` is called now and then. While the run goes on,
+    ``<out>.checkpoint.h5`` (every ``cfg.run.checkpoint_every`` tau_c) and the snapshots taken
+    so far (``<out>.checkpoint.d/``) are kept; they are removed when the run file is written.
+    On a blow-up (SimulationBlowup) the run file is not written and the last good checkpoint
+    is kept.
+
+    ``resume``: the run file (or its ``.checkpoint.h5``) of an interrupted run: carry on from
+    its latest checkpoint, with the checkpoint's config (``cfg`` and ``bed`` are not used);
+    the finished run file is bit-identical to that of an uninterrupted run, apart from the
+    ``created``, ``timing`` and ``provenance`` attributes. ``start_from``: (run file, snapshot
+    index): a new run from the bodies of that snapshot, with ``cfg`` (default: the run's own
+    config). Snapshots hold no tangential springs, so this starts with every spring at zero:
+    a new run, not a continuation.
     """
+    if resume is not None:
+        if start_from is not None:
+            raise InputError("resume and start_from exclude each other")
+        return _drive(_resumed_session(resume, threads), progress, csv)
+    if start_from is not None:
+        return _drive(_seeded_session(start_from, cfg, out, threads), progress, csv)
+    if cfg is None:
+        raise InputError("run_impact needs a config (or resume=...)")
     threads = cfg.run.threads if threads is None else threads
     if bed is None:
         bed = prepare_bed(cfg, cache_dir=cache_dir, threads=threads)
@@ -106,39 +149,150 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
     m_i = ic.mass_value
     idx = state.append(pos=(x0, yc), vel=(0.0, -ic.v0), omega=0.0, radius=R, mass=m_i,
                        kind=INTRUDER)
-    sim = Simulation(state, cfg.contact, dt=rc.dt, skin=rc.skin, skin_big=max(1.0, rc.skin),
-                     rebuild_every=rc.rebuild_every, threads=threads)
-    units = UnitSystem(k_n=cfg.contact.k_n)
-    e0 = sum(sim.energies().values())
+    sim = _simulation(cfg, state, threads)
     box = {"width": L, "surface_local": surface, "surface_height": bed.stats.get("surface_height"),
            "x0": x0}
+    context = {"index": idx, "radius": R, "mass": m_i, "surface": surface, "box": box,
+               "bed_key": bed.key, "surface_height": bed.stats.get("surface_height")}
+    return _drive(_compose(cfg, sim, context, out), progress, csv)
+
+
+def _simulation(cfg: ImpactConfig, state: State, threads: int | None) -> Simulation:
+    rc = cfg.run
+    threads = rc.threads if threads is None else threads
+    return Simulation(state, cfg.contact, dt=rc.dt, skin=rc.skin, skin_big=max(1.0, rc.skin),
+                      rebuild_every=rc.rebuild_every, threads=threads)
+
+
+def _compose(cfg: ImpactConfig, sim: Simulation, context: dict, out, e0: float | None = None) -> _Session:
+    """The writers and stop conditions of an impact around ``sim``."""
+    rc = cfg.run
+    state = sim.state
     out = Path(out) if out is not None else None
+    units = UnitSystem(k_n=cfg.contact.k_n)
+    e0 = sum(sim.energies().values()) if e0 is None else e0
     writer = None
     if out is not None:
         writer = RunWriter(out, cfg.model_dump(), units.as_dict(), state.radius, state.mass,
-                           state.kind, box)
-    ckpt_path = out.with_suffix(".checkpoint.h5") if out is not None else None
-
-    every = Periodic(rc.record_every)
-    recorder = ImpactRecorder(idx, R, m_i, e0, every)
-    checkpoints = CheckpointWriter(ckpt_path, cfg.model_dump_json(),
-                                   TimeInterval(rc.checkpoint_every, Periodic(rc.record_every)))
-    writers = [recorder]
+                           state.kind, context["box"])
+    recorder = ImpactRecorder(context["index"], context["radius"], context["mass"], e0,
+                              Periodic(rc.record_every))
+    writers: list = [recorder]
+    snapshots = None
     if writer is not None:
-        snapshots = SnapshotWriter(writer, TimeInterval(rc.snapshot_every, Periodic(rc.record_every)))
+        snapshots = SnapshotWriter(writer, TimeInterval(rc.snapshot_every, Periodic(rc.record_every)),
+                                   spool=SnapshotSpool(spool_path(out)))
         writers.append(snapshots)
-    writers.append(checkpoints)
-    stops = [StopWithoutContact(recorder, rc.t_contact_max)]
+    stops: list = [StopWithoutContact(recorder, rc.t_contact_max)]
     if rc.stop_at_rest:
         stops.append(StopAtRest(recorder, rc.rest_speed, rc.rest_time))
     stops.append(StopAfterContact(recorder, rc.t_max, rc.dt))
 
+    def resume_state() -> dict:
+        rec = recorder.state_dict()
+        return {"rows": rec.pop("rows"), "recorder": rec, "context": context,
+                "snapshots": snapshots.state_dict() if snapshots is not None else None,
+                "checkpoints": checkpoints.trigger.state_dict(),
+                "stops": [c.state_dict() if hasattr(c, "state_dict") else {} for c in stops]}
+
+    checkpoints = CheckpointWriter(checkpoint_path(out) if out is not None else None,
+                                   cfg.model_dump_json(),
+                                   TimeInterval(rc.checkpoint_every, Periodic(rc.record_every)),
+                                   resume=resume_state)
+    writers.append(checkpoints)
+    return _Session(cfg, sim, recorder, writers, stops, checkpoints, snapshots, writer, out, context)
+
+
+def _resumed_session(path: str | Path, threads: int | None) -> _Session:
+    from dataclasses import fields
+
+    path = Path(path)
+    suffix = ".checkpoint.h5"
+    run_path = path.with_name(path.name[: -len(suffix)] + ".h5") if path.name.endswith(suffix) else path
+    ckpt = checkpoint_path(run_path)
+    if not ckpt.exists():
+        done = " (the run file exists: that run finished)" if run_path.exists() else ""
+        raise InputError(f"--resume: no checkpoint {ckpt} to resume from{done}")
+    arrays, cfg_json = read_checkpoint(ckpt)
+    res = arrays.pop("resume", None)
+    if res is None or res.get("snapshots") is None:
+        raise InputError(f"--resume: {ckpt} holds no writer state (not written by a run with a "
+                         "run file, or by an older granimpact)")
+    cfg = ImpactConfig.model_validate_json(cfg_json)
+    # copies: building the simulation recomputes forces in place, the checkpoint's stay
+    state = State(**{f.name: (np.copy(v) if isinstance(v := arrays[f.name], np.ndarray) else v.item())
+                     for f in fields(State)})
+    sim = _simulation(cfg, state, threads)
+    sim.restore(arrays)
+    remove_temporaries(run_path)
+    sess = _compose(cfg, sim, res["context"], run_path, e0=res["recorder"]["e0"])
+    sess.recorder.load_state({**res["recorder"], "rows": res["rows"]})
+    sess.snapshots.trigger.load_state(res["snapshots"])
+    sess.snapshots.replay(int(res["snapshots"]["count"]))
+    sess.checkpoints.trigger.load_state(res["checkpoints"])
+    for stop, d in zip(sess.stops, res["stops"]):
+        if d:
+            stop.load_state(d)
+    sess.checkpoints.last_good, sess.checkpoints.last_resume = arrays, res
+    sess.resumed = True
+    return sess
+
+
+def remove_temporaries(run_path: Path) -> None:
+    """Delete what a killed run left half-written: the temporary run file and the temporaries
+    of its checkpoint and snapshot spool (`granimpact.fileio.atomic_path` names)."""
+    for folder, name in ((run_path.parent, run_path.name),
+                         (run_path.parent, checkpoint_path(run_path).name)):
+        for tmp in folder.glob(f".{name}.*.tmp"):
+            tmp.unlink(missing_ok=True)
+    for tmp in spool_path(run_path).glob(".*.tmp"):
+        tmp.unlink(missing_ok=True)
+
+
+def _seeded_session(start_from, cfg: ImpactConfig | None, out, threads: int | None) -> _Session:
+    from ..io.runfile import load_run
+
+    run_path, k = start_from
+    run = load_run(run_path)
+    if not 0 <= int(k) < run.n_snapshots:
+        raise InputError(f"--snapshot must be in [0, {run.n_snapshots - 1}] for {run_path}, got {k}")
+    snap = run.snapshot(int(k))
+    cfg = cfg if cfg is not None else ImpactConfig.model_validate(run.config)
+    tc = float(run.summary.get("t_contact", math.nan))
+    t_abs = snap.t + (tc if not math.isnan(tc) else 0.0)  # snapshot times count from contact
+    state = State(pos=snap.pos, vel=snap.vel, omega=snap.omega, radius=snap.radius,
+                  mass=snap.mass, kind=snap.kind, width=snap.width, time=t_abs)
+    idx = snap.intruder_index
+    if idx < 0:
+        raise InputError(f"{run_path} snapshot {k} holds no intruder")
+    sim = _simulation(cfg, state, threads)
+    box = dict(run.box)
+    context = {"index": idx, "radius": float(snap.radius[idx]), "mass": float(snap.mass[idx]),
+               "surface": float(box["surface_local"]), "box": box,
+               "bed_key": run.summary.get("bed_key"), "surface_height": box.get("surface_height"),
+               "seeded_from": f"{run_path}#snapshot{int(k)}"}
+    sess = _compose(cfg, sim, context, out)
+    if not math.isnan(tc) and snap.t >= 0:  # keep the source's contact origin and depth zero
+        ser = run.series
+        sess.recorder.t_contact = tc
+        sess.recorder.y_ref = float(ser["z"].iloc[0] + ser["y"].iloc[0] - context["radius"])
+    return sess
+
+
+def _drive(sess: _Session, progress, csv: bool) -> ImpactResult:
+    cfg, sim = sess.cfg, sess.sim
+    ic, rc = cfg.intruder, cfg.run
+    writers, stops, checkpoints, writer = sess.writers, sess.stops, sess.checkpoints, sess.run_writer
+    recorder, ckpt_path = sess.recorder, sess.ckpt_path
     wall0 = time.perf_counter()
     chunk = max(rc.record_every, int(round(5.0 / rc.dt)) // rc.record_every * rc.record_every)
     expected = (rc.t_max + 2 * ic.gap / max(ic.v0, 1e-3)) / rc.dt
     try:
-        sim.fire(writers)  # the launch state (no stop is decided before the first step)
-        stop = None
+        if sess.resumed:  # the checkpoint was taken before the stop conditions of its step
+            stop = sim.fire((), stops) if sim.steps > 0 else None
+        else:
+            sim.fire(writers)  # the launch state (no stop is decided before the first step)
+            stop = None
         while stop is None:
             stop = sim.run(chunk, writers, stops)
             if progress:
@@ -146,6 +300,7 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
     except SimulationBlowup as exc:
         if writer is not None:
             writer.abort(exc)
+            sess.snapshots.spool.remove()  # a blown-up run is kept for inspection, not resumed
         if ckpt_path is not None and checkpoints.last_good is not None:
             checkpoints.save()
             raise SimulationBlowup(f"{exc}; last good checkpoint kept in {ckpt_path}") from None
@@ -156,24 +311,25 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
         raise
     wall = time.perf_counter() - wall0
 
+    ctx = sess.context
     series = series_arrays(recorder.rows, SERIES_COLUMNS)
     tc = recorder.t_contact if recorder.t_contact is not None else math.nan
-    y_ref = recorder.y_ref if recorder.y_ref is not None else surface
+    y_ref = recorder.y_ref if recorder.y_ref is not None else ctx["surface"]
     series["t"] = series["t"] - tc
     series["z"] = y_ref - series["z"]
-    summary = _summary(series, sim, wall, cfg, bed, tc, m_i, surface)
+    summary = _summary(series, sim, wall, cfg, ctx, tc, ctx["mass"], ctx["surface"])
     if writer is not None:
-        snapshots.write(sim)  # the final state
+        sess.snapshots.write(sim)  # the final state
         timing = {k: summary[k] for k in ("wall_s", "particle_steps_per_s", "threads")}
         writer.close(series, {k: v for k, v in summary.items() if k not in timing},
                      csv=csv, t_offset=tc if not math.isnan(tc) else 0.0, timing=timing)
-        if ckpt_path is not None:
-            ckpt_path.unlink(missing_ok=True)
+        ckpt_path.unlink(missing_ok=True)
+        sess.snapshots.spool.remove()
     frame = pd.DataFrame(series)
-    return ImpactResult(summary, frame, out, stop_reason=stop)
+    return ImpactResult(summary, frame, sess.out, stop_reason=stop)
 
 
-def _summary(series, sim, wall, cfg, bed, tc, m_i, surface) -> dict:
+def _summary(series, sim, wall, cfg, ctx, tc, m_i, surface) -> dict:
     t, z, vz = series["t"], series["z"], series["vz"]
     after = t >= 0
     t_stop, z_stop = first_zero_crossing(t, vz, z)
@@ -189,8 +345,9 @@ def _summary(series, sim, wall, cfg, bed, tc, m_i, surface) -> dict:
         "steps": sim.steps, "particles": n, "grains": int(np.count_nonzero(sim.state.kind == GRAIN)),
         "wall_s": wall, "particle_steps_per_s": n * sim.steps / wall if wall > 0 else math.nan,
         "threads": sim.threads, "t_contact": tc, "surface_local": surface,
-        "surface_height": bed.stats.get("surface_height"), "intruder_mass": m_i,
+        "surface_height": ctx["surface_height"], "intruder_mass": m_i,
         "gravity": sim.gravity, "v0": cfg.intruder.v0, "x0": cfg.intruder.x * sim.state.width,
-        "neighbor_builds": sim.clist.builds, "bed_key": bed.key, "status": "ok",
+        "neighbor_builds": sim.clist.builds, "bed_key": ctx["bed_key"], "status": "ok",
         "contacted": not math.isnan(tc),
+        **({"seeded_from": ctx["seeded_from"]} if "seeded_from" in ctx else {}),
     }

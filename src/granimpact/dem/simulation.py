@@ -224,11 +224,32 @@ class Simulation:
         return self.clist.fpair[: self.clist.n_pairs]
 
     def checkpoint_arrays(self) -> dict:
-        """Copies of everything a restart needs: state, contact list with spring history,
-        time and step count."""
-        s, c = self.state, self.clist
-        return {"pos": s.pos.copy(), "vel": s.vel.copy(), "omega": s.omega.copy(),
-                "theta": s.theta.copy(), "radius": s.radius.copy(), "mass": s.mass.copy(),
-                "kind": s.kind.copy(), "force": s.force.copy(), "torque": s.torque.copy(),
-                "start": c.start.copy(), "j": c.j.copy(), "spring": c.spring.copy(),
-                "time": s.time, "steps": self.steps, "width": s.width}
+        """Copies of everything a bit-identical restart needs: every field of the state and
+        of the contact list (springs, last pair forces, positions at the last build, build
+        count), the elastic energies of the last step, the step count and the time origin."""
+        from dataclasses import fields
+
+        out = {}
+        for obj in (self.state, self.clist):
+            for f in fields(obj):
+                v = getattr(obj, f.name)
+                out[f.name] = v.copy() if isinstance(v, np.ndarray) else v
+        out.update(epair=self.epair.copy(), steps=self.steps, t_start=self.t_start)
+        return out
+
+    def restore(self, arrays: dict) -> None:
+        """Put the state, contact list and counters of `checkpoint_arrays` back (the
+        simulation must have been made for the same bodies and settings)."""
+        from dataclasses import fields
+
+        from .state import ContactList
+
+        s = self.state
+        for f in fields(s):
+            v = arrays[f.name]
+            setattr(s, f.name, np.array(v) if isinstance(getattr(s, f.name), np.ndarray) else type(getattr(s, f.name))(v))
+        self.clist = ContactList(**{f.name: (np.array(arrays[f.name]) if f.name != "builds"
+                                             else int(arrays[f.name])) for f in fields(ContactList)})
+        self.epair = np.array(arrays["epair"])
+        self.steps = int(arrays["steps"])
+        self.t_start = float(arrays["t_start"])

@@ -57,6 +57,12 @@ class TimeInterval:
         self.next += self.interval
         return True
 
+    def state_dict(self) -> dict:
+        return {"next": self.next}
+
+    def load_state(self, d: dict) -> None:
+        self.next = float(d["next"])
+
 
 class Callback:
     """A writer calling ``fn(sim)`` on the steps of ``trigger`` (an int: every that many)."""
@@ -106,6 +112,15 @@ class ImpactRecorder:
                           e["e_kin"], e["e_el"], e["e_pot"],
                           self.e0 - (e["e_kin"] + e["e_el"] + e["e_pot"])))
 
+    def state_dict(self) -> dict:
+        """What a restart needs: the rows so far (an array) and the contact origin."""
+        return {"rows": np.array(self.rows, np.float64), "t_contact": self.t_contact,
+                "y_ref": self.y_ref, "e0": self.e0}
+
+    def load_state(self, d: dict) -> None:
+        self.rows = [tuple(r) for r in np.asarray(d["rows"], np.float64).tolist()]
+        self.t_contact, self.y_ref, self.e0 = d["t_contact"], d["y_ref"], d["e0"]
+
     @property
     def speed(self) -> float:
         """Speed of the intruder in the last row (d/tau_c)."""
@@ -118,34 +133,58 @@ class ImpactRecorder:
 
 
 class SnapshotWriter:
-    """All bodies and touching pairs into the run file (``writer.snapshot``)."""
+    """All bodies and touching pairs into the run file (``writer.snapshot``); with a
+    ``spool`` (`granimpact.io.checkpoint.SnapshotSpool`) each snapshot is also kept in a file
+    of its own, for a restart after the process was killed."""
 
-    def __init__(self, run_writer, trigger: Trigger):
-        self.out, self.trigger = run_writer, trigger
+    def __init__(self, run_writer, trigger: Trigger, spool=None):
+        self.out, self.trigger, self.spool = run_writer, trigger, spool
+        self.count = 0
 
     def write(self, sim: Simulation) -> None:
         s = sim.state
         ct = sim.contacts()
         load, stress = sim.body_loads(ct)
-        self.out.snapshot(s.time, sim.steps, s.pos, s.vel, s.omega, load, stress, ct)
+        fields = dict(t=s.time, step=sim.steps, pos=s.pos, vel=s.vel, omega=s.omega, load=load,
+                      stress=stress, contacts=ct)
+        self.out.snapshot(**fields)
+        if self.spool is not None:
+            self.spool.put(self.count, fields)
+        self.count += 1
+
+    def replay(self, n: int) -> None:
+        """Write the first ``n`` spooled snapshots into the run file again (a restart)."""
+        for k in range(n):
+            self.out.snapshot(**self.spool.get(k))
+        self.count = n
+
+    def state_dict(self) -> dict:
+        return {"count": self.count, **self.trigger.state_dict()}
 
 
 class CheckpointWriter:
     """Checks the state's health and keeps it as the last good checkpoint, written to ``path``
-    (None: kept in memory only) so a blow-up leaves a restartable file."""
+    (None: kept in memory only) so a blow-up leaves an inspectable file and a killed run a
+    restartable one. ``resume()`` returns the writers' and stop conditions' state (a dict of
+    arrays and JSON values) stored with it; it is taken after the writers of the step and
+    before its stop conditions, which a restart checks again."""
 
-    def __init__(self, path: Path | None, config_json: str, trigger: Trigger):
+    def __init__(self, path: Path | None, config_json: str, trigger: Trigger,
+                 resume: Callable[[], dict] | None = None):
         self.path, self.config_json, self.trigger = path, config_json, trigger
+        self.resume = resume
         self.last_good: dict | None = None
+        self.last_resume: dict | None = None
 
     def write(self, sim: Simulation) -> None:
         sim.check_health()
         self.last_good = sim.checkpoint_arrays()
+        self.last_resume = self.resume() if self.resume is not None else None
         self.save()
 
     def save(self) -> None:
         if self.path is not None and self.last_good is not None:
-            write_checkpoint(self.path, self.last_good, self.config_json)
+            write_checkpoint(self.path, self.last_good, self.config_json, self.last_resume)
 
 
 # -- the impact's stop conditions --------------------------------------------------------------
@@ -173,6 +212,12 @@ class StopAtRest:
         self.rec, self.speed, self.duration = recorder, float(speed), float(duration)
         self.trigger = recorder.trigger
         self.since: float | None = None
+
+    def state_dict(self) -> dict:
+        return {"since": self.since}
+
+    def load_state(self, d: dict) -> None:
+        self.since = d["since"]
 
     def check(self, sim: Simulation) -> str | None:
         if self.rec.t_contact is None:
