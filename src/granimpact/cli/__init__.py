@@ -17,7 +17,7 @@ app = typer.Typer(
     rich_markup_mode=None,  # units such as [d/tau_c] are literal text, not markup
 )
 
-from . import analyze, dem, export, photoelastic, poncelet, shape, sweep  # noqa: E402
+from . import analyze, cache, dem, export, photoelastic, poncelet, shape, sweep  # noqa: E402
 
 dem.register(app)
 export.register(app)
@@ -25,6 +25,7 @@ sweep.register(app)
 app.add_typer(poncelet.app, name="poncelet")
 app.add_typer(shape.app, name="shape")
 app.add_typer(analyze.app, name="analyze")
+app.add_typer(cache.app, name="cache")
 photoelastic.register(app)
 
 

@@ -14,6 +14,7 @@ from .._util.jsonable import jsonable
 console = Console(stderr=True)
 
 JSON_HELP = "Print the summary as one JSON object on stdout (for scripts)."
+CACHE_DIR_HELP = "bed cache folder (default $GRANIMPACT_CACHE, else ~/.cache/granimpact/beds)"
 
 
 def emit(summary: dict, as_json: bool, title: str = "") -> None:

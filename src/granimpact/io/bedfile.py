@@ -57,3 +57,29 @@ def read_bed(path: str | Path) -> dict:
                 "bed_config": json.loads(f.attrs["bed_config"]),
                 "contact_config": json.loads(f.attrs["contact_config"]),
                 "stats": json.loads(f.attrs["stats"]), "key": str(f.attrs["key"])}
+
+
+def bed_info(path: str | Path) -> dict:
+    """What a cache listing shows of one bed file, read from its attributes only: path, key,
+    grains, size (bytes), created (file time, UTC ISO 8601), granimpact and engine versions
+    (None for files written before provenance was recorded), error (None if readable)."""
+    import datetime
+
+    path = Path(path)
+    st = path.stat()
+    info = {"path": str(path), "key": None, "grains": None, "size": st.st_size,
+            "created": datetime.datetime.fromtimestamp(st.st_mtime, datetime.timezone.utc)
+            .isoformat(timespec="seconds"), "granimpact": None, "engine_version": None,
+            "error": None}
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != BED_FORMAT:
+                raise InputError("not a granimpact bed file")
+            info["key"] = str(f.attrs["key"])
+            info["grains"] = json.loads(f.attrs["stats"]).get("grains")
+            prov = json.loads(f.attrs.get("provenance", "{}"))
+            info["granimpact"] = prov.get("granimpact")
+            info["engine_version"] = prov.get("engine_version")
+    except (OSError, KeyError, ValueError, InputError) as exc:
+        info["error"] = str(exc)
+    return info
