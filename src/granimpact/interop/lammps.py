@@ -160,3 +160,67 @@ def read_dump(path) -> dict[int, dict[str, np.ndarray]]:
         else:
             i += 1
     return frames
+
+
+def export_data(source, out=None, frames="all", steps: int = 0) -> dict:
+    """A bed file or one snapshot of a run file as a LAMMPS data file that ``read_data``
+    reads as is, with an input script beside it (``OUT.in``: the same contact law, gravity
+    and time step of the source (0.02 tau_c for a bed), ``steps`` steps (0: just read and dump
+    the bodies), dumping bodies to ``OUT.dump``) when the source's contact conventions can be
+    written for LAMMPS.
+
+    ``frames``: for a run file, the one snapshot to write (an index, or "all" when the run has
+    exactly one; see `granimpact.io.exports.parse_frames`). Returns the summary: path (the
+    data file), input (the script, or None), input_note (why not), source, snapshot, particles.
+    """
+    import h5py
+
+    from ..config import ContactConfig, ImpactConfig
+    from ..dem.state import State
+    from ..io.bedfile import BED_FORMAT, read_bed
+    from ..io.exports import parse_frames
+    from ..io.runfile import RUN_FORMAT, load_run
+
+    source = Path(source)
+    try:
+        with h5py.File(source, "r") as f:
+            fmt = f.attrs.get("format")
+    except (OSError, FileNotFoundError) as exc:
+        raise InputError(f"cannot open {source}: {exc}") from None
+    snapshot = None
+    if fmt == BED_FORMAT:
+        if frames not in (None, "all", "0", 0):
+            raise InputError("--frames: a bed file holds one state; leave --frames out")
+        d = read_bed(source)
+        state = State(width=d["width"], **d["arrays"])
+        contact = ContactConfig.model_validate(d["contact_config"])
+        dt = None
+    elif fmt == RUN_FORMAT:
+        run = load_run(source)
+        if run.n_snapshots == 0:
+            raise InputError(f"{source} holds no snapshots to export")
+        picked = parse_frames(frames, run.n_snapshots)
+        if len(picked) != 1:
+            raise InputError(f"--frames: lammps-data holds one snapshot; choose one index of "
+                             f"the {run.n_snapshots} (e.g. --frames -1 for the last)")
+        snapshot = picked[0]
+        snap = run.snapshot(snapshot)
+        state = State(pos=snap.pos, vel=snap.vel, omega=snap.omega, radius=snap.radius,
+                      mass=snap.mass, kind=snap.kind, width=snap.width, time=snap.t)
+        cfg = ImpactConfig.model_validate(run.config)
+        contact, dt = cfg.contact, cfg.run.dt
+    else:
+        raise InputError(f"{source} is neither a granimpact bed file nor a run file")
+    path = Path(out) if out is not None else source.with_suffix(".data")
+    if path.resolve() == source.resolve():
+        raise InputError(f"--out: {path} is the source file itself; choose another name")
+    write_data(path, state)
+    script, note = path.with_suffix(".in"), None
+    try:
+        write_input(script, contact, path.name, dt if dt is not None else 0.02, int(steps),
+                    dump_file=path.with_suffix(".dump").name, dump_every=max(1, int(steps)))
+    except InputError as exc:
+        script, note = None, str(exc)
+    return {"path": str(path), "format": "lammps-data", "input": None if script is None else str(script),
+            "input_note": note, "source": str(source), "snapshot": snapshot, "particles": state.n,
+            "files": [str(p) for p in (path, script) if p is not None]}
