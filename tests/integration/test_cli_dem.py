@@ -86,7 +86,7 @@ def test_impact_json_summary(tmp_path):
               "particle_steps_per_s"):
         assert k in s
     assert s["v0"] == 0.5
-    assert (tmp_path / "runs").joinpath(s["path"].split("/")[-1]).exists()
+    assert (tmp_path / "runs").joinpath(s["out"].split("/")[-1]).exists()
 
 
 def test_demo_quick(tmp_path):

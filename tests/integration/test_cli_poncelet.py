@@ -51,7 +51,7 @@ def csv_folder(tmp_path_factory):
 
 
 def test_predict_json_matches_closed_form():
-    r = run_main("poncelet", "predict", "--m", "0.2", "--f0", "2.65", "--b", "0.5", "--v0", "3",
+    r = run_main("poncelet", "predict", "--mass", "0.2", "--f0", "2.65", "--b", "0.5", "--v0", "3",
                  "--json")
     assert r.returncode == 0, r.stderr
     lines = r.stdout.strip().splitlines()
@@ -62,12 +62,12 @@ def test_predict_json_matches_closed_form():
     t_ref = M / math.sqrt(B * A) * math.atan(3 * math.sqrt(B / A))
     assert out["z_stop"] == pytest.approx(z_ref, rel=1e-12)
     assert out["t_stop"] == pytest.approx(t_ref, rel=1e-12)
-    assert out["units"] == "SI" and out["unit_labels"]["z"] == "m" and out["stops"] is True
+    assert out["unit_system"] == "SI" and out["units"]["z_stop"] == "m" and out["stops"] is True
 
 
 def test_predict_several_speeds_and_trajectory_file(tmp_path):
     out_csv = tmp_path / "traj.csv"
-    res = CliRunner().invoke(app, ["poncelet", "predict", "--m", "0.2", "--f0", "2.65", "--k", "30",
+    res = CliRunner().invoke(app, ["poncelet", "predict", "--mass", "0.2", "--f0", "2.65", "--k", "30",
                                    "--b", "0.5", "--v0", "1", "--v0", "6", "--trajectory",
                                    str(out_csv), "--n", "101", "--json"])
     assert res.exit_code == 0, res.output
@@ -77,7 +77,7 @@ def test_predict_several_speeds_and_trajectory_file(tmp_path):
     assert list(df.columns) == ["t [s]", "z [m]", "v [m/s]", "a [m/s^2]"] and len(df) == 101
     assert df["z [m]"].iloc[-1] == pytest.approx(out["z_stop"][0], rel=1e-8)
     # never stops: inf becomes null in JSON
-    res = CliRunner().invoke(app, ["poncelet", "predict", "--m", "0.2", "--f0", "1", "--b", "0.5",
+    res = CliRunner().invoke(app, ["poncelet", "predict", "--mass", "0.2", "--f0", "1", "--b", "0.5",
                                    "--v0", "3", "--json"])
     out = json.loads(res.stdout)
     assert out["z_stop"] is None and out["stops"] is False
@@ -97,7 +97,7 @@ def test_fit_folder_of_csv_files(csv_folder, tmp_path):
                                    str(out_dir), "--json"])
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
-    assert out["n_trajectories"] == 6 and out["units"] == "SI"
+    assert out["n_trajectories"] == 6 and out["unit_system"] == "SI" and out["units"]["f0"] == "N"
     assert set(out["methods"]) == {"acceleration", "energy", "global", "stop_depth"}
     g = out["methods"]["global"]
     # 6 noisy drops: the global fit is good to ~1 % here (see test_poncelet_fit for the study)
@@ -133,5 +133,5 @@ def test_bad_input_exits_with_code_2(csv_folder, tmp_path):
                  str(tmp_path / "o3"))
     assert r.returncode == 2 and "increasing" in r.stderr
     # bad law parameter
-    r = run_main("poncelet", "predict", "--m", "0.2", "--b", "-1", "--v0", "3")
+    r = run_main("poncelet", "predict", "--mass", "0.2", "--b", "-1", "--v0", "3")
     assert r.returncode == 2 and "b" in r.stderr

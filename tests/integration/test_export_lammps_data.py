@@ -96,7 +96,7 @@ def test_run_snapshot_runs_in_lammps(tmp_path):
     series = {k: np.zeros(1) for k in __import__("granimpact.io.runfile", fromlist=["x"]).SERIES_COLUMNS}
     w.close(series, {}, csv=False)
     s = export_data(tmp_path / "r.h5", frames="-1", steps=STEPS)
-    assert s["snapshot"] == 1 and s["path"] == str(tmp_path / "r.data")
+    assert s["snapshot"] == 1 and s["out"] == str(tmp_path / "r.data")
     check_frames(lmp(tmp_path, "r.in"), moved, cfg.contact.gravity, 0.01)
 
 

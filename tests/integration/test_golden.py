@@ -25,6 +25,8 @@ FORMER_CONVENTIONS = dict(lever_arm="radius", spring="project", slide_reset="ela
 WALL_CLOCK = {"created", "timing", "provenance"}
 #: summary entries that name the code version (the bed-cache key includes an engine salt)
 CODE_KEYS = {"bed_key"}
+#: summary keys renamed since the files were made (old name: new name)
+RENAMED = {"t_max": "t_at_z_max"}
 
 
 def _walk(f: h5py.File) -> dict:
@@ -40,8 +42,9 @@ def _attrs(obj) -> dict:
 def _subset(old, new) -> bool:
     """Every entry of ``old`` is in ``new`` with the same value (``new`` may have more)."""
     if isinstance(old, dict):
-        return isinstance(new, dict) and all(k in new and _subset(v, new[k])
-                                             for k, v in old.items() if k not in CODE_KEYS)
+        return isinstance(new, dict) and all(
+            RENAMED.get(k, k) in new and _subset(v, new[RENAMED.get(k, k)])
+            for k, v in old.items() if k not in CODE_KEYS)
     return old == new
 
 

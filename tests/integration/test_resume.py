@@ -105,7 +105,7 @@ def test_killed_run_resumes_bit_identical(cache, tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
-    assert summary["path"] == str(out)
+    assert summary["out"] == str(out)
     assert sorted(p.name for p in out.parent.iterdir()) == ["r.csv", "r.h5"]  # nothing left over
 
     ref = tmp_path / "ref" / "r.h5"

@@ -62,4 +62,4 @@ def test_list_clear_path(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bed-aaaa.h5", "notes.txt"]
 
     r = run("cache", "path", "--json", env={"GRANIMPACT_CACHE": str(tmp_path)})
-    assert json.loads(r.stdout) == {"path": str(tmp_path), "exists": True}
+    assert json.loads(r.stdout) == {"cache_dir": str(tmp_path), "exists": True}

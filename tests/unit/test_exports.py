@@ -284,7 +284,7 @@ def test_cli_export_json_and_exit_codes(run_file, tmp_path):
     r = _cli("export", str(path), "--format", "extxyz", "--frames", "1", "--out", str(out), "--json")
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
-    assert summary["frames"] == [1] and summary["path"] == str(out) and out.exists()
+    assert summary["frames"] == [1] and summary["out"] == str(out) and out.exists()
     n_lines = len(out.read_text().splitlines())
     assert n_lines == 2 + len(load_run(path).radius)
     for flag, value in (("--format", "pdb"), ("--frames", "9")):

@@ -37,7 +37,7 @@ def path_cmd(
 
     folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     if as_json:
-        emit({"path": str(folder), "exists": folder.is_dir()}, True)
+        emit({"cache_dir": str(folder), "exists": folder.is_dir()}, True)
     else:
         print(folder)
 
@@ -55,7 +55,7 @@ def list_cmd(
     folder, beds = _entries(cache_dir)
     for b in beds:
         b["stale"] = _stale(b)
-    summary = {"path": str(folder), "count": len(beds), "size": sum(b["size"] for b in beds),
+    summary = {"cache_dir": str(folder), "count": len(beds), "size": sum(b["size"] for b in beds),
                "engine_version": ENGINE_VERSION, "beds": beds,
                "units": {"size": "bytes", "created": "UTC, ISO 8601"}}
     if as_json:
@@ -90,7 +90,7 @@ def clear_cmd(
                          "pass --yes to remove them")
     for b in doomed:
         Path(b["path"]).unlink(missing_ok=True)
-    summary = {"path": str(folder), "removed": len(doomed), "size": sum(b["size"] for b in doomed),
+    summary = {"cache_dir": str(folder), "removed": len(doomed), "size": sum(b["size"] for b in doomed),
                "kept": len(beds) - len(doomed), "units": {"size": "bytes"}}
     if as_json:
         emit(summary, True)

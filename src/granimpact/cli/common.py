@@ -14,22 +14,77 @@ from .._util.jsonable import jsonable
 console = Console(stderr=True)
 
 JSON_HELP = "Print the summary as one JSON object on stdout (for scripts)."
+THREADS_HELP = "numba threads per process, >= 0; 0 = all cores"
 CACHE_DIR_HELP = "bed cache folder (default $GRANIMPACT_CACHE, else ~/.cache/granimpact/beds)"
 
 
-def emit(summary: dict, as_json: bool, title: str = "") -> None:
-    """Print ``summary`` as one JSON object (stdout) or as a readable table (stderr)."""
+#: The physical quantity of each summary key that several commands share (one vocabulary: the
+#: same key means the same thing everywhere); `emit` labels them in the summary's system.
+SUMMARY_QUANTITIES = {
+    **dict.fromkeys(("z_stop", "z_max", "z_final", "z_rest", "rebound", "surface_local",
+                     "surface_height", "x0", "diameter", "width", "height", "depth"), "length"),
+    **dict.fromkeys(("t_stop", "t_at_z_max", "t_contact", "t_rest", "duration", "dt",
+                     "settle_time"), "time"),
+    **dict.fromkeys(("v0", "speed"), "velocity"),
+    **dict.fromkeys(("mass", "intruder_mass"), "mass"),
+    **dict.fromkeys(("g", "gravity"), "acceleration"),
+    **dict.fromkeys(("ke_final", "K0"), "energy"),
+    **dict.fromkeys(("f0",), "force"),
+    **dict.fromkeys(("k",), "stiffness"),
+    **dict.fromkeys(("b",), "drag"),
+    **dict.fromkeys(("angle",), "angle"),
+    **dict.fromkeys(("packing_fraction", "coordination", "rattler_fraction", "restitution",
+                     "requested_e", "e", "mu"), "dimensionless"),
+}
+#: Wall-clock quantities: seconds whatever the unit system.
+WALL_CLOCK_UNITS = {"wall_s": "s", "settle_wall_s": "s", "sim_wall_s": "s",
+                    "particle_steps_per_s": "1/s", "render_s_per_frame": "s",
+                    "seconds_per_grain": "s"}
+
+
+def summary_units(summary: dict, system: str) -> dict:
+    """``{key: unit label}`` for the keys of ``summary`` with a unit, in ``system`` (SI or DEM);
+    ``KEY_err`` (a standard error) takes the unit of ``KEY``."""
+    from ..units import QUANTITY_LABELS
+
+    table = QUANTITY_LABELS[system]
+    out = {}
+    for key in summary:
+        base = key[:-4] if key.endswith("_err") else key
+        if base in WALL_CLOCK_UNITS:
+            out[key] = WALL_CLOCK_UNITS[base]
+        elif base in SUMMARY_QUANTITIES:
+            out[key] = table[SUMMARY_QUANTITIES[base]]
+    return out
+
+
+def emit(summary: dict, as_json: bool, title: str = "", system: str | None = None) -> None:
+    """Print ``summary`` as one JSON object (stdout) or as a readable table (stderr).
+
+    ``system`` (SI or DEM): add ``units``, an object keyed like the values (`summary_units`;
+    entries already in ``summary["units"]`` win). ``units`` is always such an object.
+    """
+    if system is not None:
+        summary = {**summary, "units": {**summary_units(summary, system),
+                                        **(summary.get("units") or {})}}
+    if "units" in summary and not isinstance(summary["units"], dict):
+        raise TypeError("summary['units'] must be an object keyed like the values "
+                        f"(docs/cli.md), got {summary['units']!r}")
     if as_json:
         print(json.dumps(jsonable(summary)))
         return
     from rich.table import Table
 
     table = Table(title=title or None, show_header=False)
+    units = summary.get("units", {})
     for k, v in jsonable(summary).items():
+        if k == "units":
+            continue
         if isinstance(v, float):
             v = f"{v:.6g}"
-        table.add_row(str(k), str(v))
-    Console().print(table)
+        label = f"{k} [{units[k]}]" if k in units and units[k] != "1" else str(k)
+        table.add_row(label, str(v))
+    console.print(table)
 
 
 class RichSweepProgress:

@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from .common import JSON_HELP, console, emit
+from .common import CACHE_DIR_HELP, JSON_HELP, THREADS_HELP, console, emit
 
 Opt = typer.Option
 
@@ -73,10 +73,9 @@ def _bed(cfg, cache, threads, quiet=False):
 
 def _emit_impact(res, as_json: bool) -> None:
     s = dict(res.summary)
-    s["path"] = str(res.path)
-    s["csv"] = str(Path(res.path).with_suffix(".csv"))
-    s["units"] = "lengths d, times tau_c"
-    emit(s, as_json, "impact")
+    s["out"] = str(res.path)
+    s["files"] = [str(res.path), str(Path(res.path).with_suffix(".csv"))]
+    emit(s, as_json, "impact", system="DEM")
 
 
 def register(app: typer.Typer) -> None:
@@ -92,21 +91,21 @@ def register(app: typer.Typer) -> None:
         e: Optional[float] = Opt(None, help="grain-grain restitution, in (0, 1] (default 0.5)"),
         mu: Optional[float] = Opt(None, help="grain-grain friction coefficient, >= 0 (default 0.5)"),
         alpha: Optional[float] = Opt(None, help="normal force exponent, F = k x^alpha, in [1, 3] (default 1)"),
-        threads: Optional[int] = Opt(None, help="numba threads; 0 = all cores"),
-        cache: Optional[Path] = Opt(None, help="bed cache folder (default $GRANIMPACT_CACHE or ~/.cache/granimpact/beds)"),
+        threads: Optional[int] = Opt(None, "--threads", min=0, help=THREADS_HELP),
+        cache_dir: Optional[Path] = Opt(None, "--cache-dir", help=CACHE_DIR_HELP),
         as_json: bool = Opt(False, "--json", help=JSON_HELP),
     ):
         """Prepare (or load from the cache) a settled bed and report its statistics:
         surface height [d], bulk packing fraction, mean coordination number."""
         cfg = build_config(config, n=n, width=width, height=height, polydispersity=polydispersity,
                            seed=seed, model=model, e=e, mu=mu, alpha=alpha, threads=threads)
-        bed, path, cached = _bed(cfg, cache, cfg.run.threads, quiet=as_json)
+        bed, path, cached = _bed(cfg, cache_dir, cfg.run.threads, quiet=as_json)
         st = bed.stats
-        emit({"path": str(path), "cached": cached, "key": bed.key, "grains": st["grains"],
+        emit({"out": str(path), "cached": cached, "key": bed.key, "grains": st["grains"],
               "surface_height": st["surface_height"], "packing_fraction": st["packing_fraction"],
               "coordination": st["coordination"], "rattler_fraction": st["rattler_fraction"],
               "ke_final": st["ke_final"], "settle_time": st["t_total"],
-              "settle_wall_s": st["settle_wall_s"], "units": "d, m, tau_c"}, as_json, "bed")
+              "settle_wall_s": st["settle_wall_s"]}, as_json, "bed", system="DEM")
 
     @app.command("impact")
     def impact_cmd(
@@ -128,8 +127,8 @@ def register(app: typer.Typer) -> None:
         width: Optional[float] = Opt(None, help="bed width L [d] (default 100)"),
         height: Optional[float] = Opt(None, help="bed placement height W [d] (default 60)"),
         seed: Optional[int] = Opt(None, help="bed seed (default 0)"),
-        threads: Optional[int] = Opt(None, help="numba threads; 0 = all cores"),
-        cache: Optional[Path] = Opt(None, help="bed cache folder"),
+        threads: Optional[int] = Opt(None, "--threads", min=0, help=THREADS_HELP),
+        cache_dir: Optional[Path] = Opt(None, "--cache-dir", help=CACHE_DIR_HELP),
         out: Path = Opt(Path("runs"), "--out", help="folder for the run file (.h5) and its CSV"),
         name: Optional[str] = Opt(None, help="run file name without extension (default impact-<config hash>)"),
         resume: Optional[Path] = Opt(None, "--resume", help="carry on an interrupted run from its latest checkpoint: the run file path (.h5) it was writing, or its .checkpoint.h5; the result is bit-identical to an uninterrupted run; other flags are not allowed"),
@@ -146,7 +145,8 @@ def register(app: typer.Typer) -> None:
         given = {k: v for k, v in dict(config=config, v0=v0, model=model, e=e, mu=mu, alpha=alpha, x=x,
                  diameter=diameter, mass=mass, t_max=t_max, dt=dt, record_every=record_every,
                  snapshot_every=snapshot_every, stop_at_rest=stop_at_rest, n=n, width=width,
-                 height=height, seed=seed, name=name, from_run=from_run, snapshot=snapshot).items()
+                 height=height, seed=seed, name=name, from_run=from_run, snapshot=snapshot,
+                 cache_dir=cache_dir).items()
                  if v is not None}
         if resume is not None:
             if given:
@@ -165,7 +165,7 @@ def register(app: typer.Typer) -> None:
 
             base = load_run(from_run).config
             cfg = build_config(config, **{k: v for k, v in given.items() if k not in
-                                          ("config", "name", "from_run", "snapshot")},
+                                          ("config", "name", "from_run", "snapshot", "cache_dir")},
                                threads=threads, base=base)
             path = Path(out) / f"{name or Path(from_run).stem + f'-from-{snapshot}'}.h5"
             with _progress("impact", not as_json) as prog:
@@ -180,7 +180,7 @@ def register(app: typer.Typer) -> None:
                            record_every=record_every, snapshot_every=snapshot_every,
                            stop_at_rest=stop_at_rest, n=n, width=width, height=height,
                            seed=seed, threads=threads)
-        bed, _, _ = _bed(cfg, cache, cfg.run.threads, quiet=as_json)
+        bed, _, _ = _bed(cfg, cache_dir, cfg.run.threads, quiet=as_json)
         path = Path(out) / f"{name or 'impact-' + config_hash(cfg.model_dump())}.h5"
         with _progress("impact", not as_json) as prog:
             task = prog.add_task("impact", total=1.0)
@@ -192,7 +192,7 @@ def register(app: typer.Typer) -> None:
         pair: str = Opt("grain", help="the second body: grain, wall (fixed particle), intruder, or "
                         "all (grain-grain for the smallest, mean and largest grains, grain-wall, "
                         "grain-intruder, head-on)"),
-        v: float = Opt(0.1, "--v", help="impact speed [d/tau_c], > 0"),
+        v0: float = Opt(0.1, "--v0", help="impact speed of the pair [d/tau_c], > 0"),
         angle: float = Opt(0.0, help="angle between the velocity and the line of centres [rad], in (-pi/2, pi/2)"),
         e: Optional[float] = Opt(None, help="restitution of that pair, in (0, 1] (default: the config's)"),
         mu: Optional[float] = Opt(None, help="friction of that pair, >= 0"),
@@ -222,11 +222,12 @@ def register(app: typer.Typer) -> None:
         if pair == "all":
             if e is not None or mu is not None:
                 raise InputError("--e and --mu set one pair: use them without --pair all")
-            rows = pair_survey(cfg.contact, cfg.bed.polydispersity, cfg.intruder.diameter, speed=v, dt=dt)
+            rows = pair_survey(cfg.contact, cfg.bed.polydispersity, cfg.intruder.diameter, speed=v0, dt=dt)
             keep = ("case", "requested_e", "restitution", "duration", "separated", "diameters")
-            summary = {"damping": cfg.contact.damping, "alpha": cfg.contact.alpha, "speed": v,
-                       "dt": dt, "units": "duration tau_c, diameters d",
-                       "pairs": [{k: r[k] for k in keep} for r in rows]}
+            summary = {"damping": cfg.contact.damping, "alpha": cfg.contact.alpha, "speed": v0,
+                       "dt": dt, "pairs": [{k: r[k] for k in keep} for r in rows],
+                       "units": {"speed": "d/tau_c", "dt": "tau_c", "pairs.duration": "tau_c",
+                                 "pairs.diameters": "d"}}
             if as_json:
                 emit(summary, True)
             else:
@@ -239,12 +240,12 @@ def register(app: typer.Typer) -> None:
             cfg = set_path(cfg, f"contact.{target}.e", e)
         if mu is not None:
             cfg = set_path(cfg, f"contact.{target}.mu", mu)
-        r = binary_collision(cfg.contact, pair, speed=v, angle=angle, diameters=(1.0, diameter), dt=dt)
+        r = binary_collision(cfg.contact, pair, speed=v0, angle=angle, diameters=(1.0, diameter), dt=dt)
         r["requested_e"] = cfg.contact.pair(pair).e
         r["damping"] = cfg.contact.damping
         r["alpha"] = cfg.contact.alpha
-        r["units"] = "duration tau_c, impulses m d/tau_c"
-        emit(r, as_json, "contact-check")
+        r["units"] = {k: "m d/tau_c" for k in r if k.startswith("impulse")}
+        emit(r, as_json, "contact-check", system="DEM")
 
     @app.command("config")
     def config_cmd(
@@ -270,8 +271,8 @@ def register(app: typer.Typer) -> None:
         out: Path = Opt(Path("granimpact-demo"), "--out", help="folder for the run file and the plots"),
         quick: bool = Opt(False, help="a small bed (1500 grains, 50 d wide) and 150 tau_c, for a first look"),
         model: int = Opt(2, help="friction model 1 (static) or 2 (kinetic only)"),
-        threads: Optional[int] = Opt(None, help="numba threads; 0 = all cores"),
-        cache: Optional[Path] = Opt(None, help="bed cache folder"),
+        threads: Optional[int] = Opt(None, "--threads", min=0, help=THREADS_HELP),
+        cache_dir: Optional[Path] = Opt(None, "--cache-dir", help=CACHE_DIR_HELP),
         as_json: bool = Opt(False, "--json", help=JSON_HELP),
     ):
         """The main job in one command: a bed, an impact at v0 = 0.7 d/tau_c, and plots of
@@ -284,7 +285,7 @@ def register(app: typer.Typer) -> None:
         if quick:
             flags.update(n=1500, width=50.0, height=30.0, t_max=150.0)
         cfg = build_config(None, **flags)
-        bed, _, _ = _bed(cfg, cache, cfg.run.threads, quiet=as_json)
+        bed, _, _ = _bed(cfg, cache_dir, cfg.run.threads, quiet=as_json)
         out = Path(out)
         path = out / "impact.h5"
         with _progress("impact", not as_json) as prog:
@@ -306,9 +307,10 @@ def register(app: typer.Typer) -> None:
         written += save(fig, out / "forces", ("png", "pdf"))
         s = {k: res.summary[k] for k in ("z_stop", "t_stop", "z_max", "z_final", "steps",
                                          "particles", "wall_s", "particle_steps_per_s")}
-        s.update({"out": str(out), "run_file": str(path), "plots": [str(p) for p in written],
+        s.update({"out": str(out),
+                  "files": [str(path), str(path.with_suffix(".csv"))] + [str(p) for p in written],
                   "surface_height": bed.stats["surface_height"],
                   "packing_fraction": bed.stats["packing_fraction"]})
-        emit(s, as_json, "demo")
+        emit(s, as_json, "demo", system="DEM")
         if not as_json:
             console.print(f"[bold]demo written to {out.resolve()}[/bold]")

@@ -30,7 +30,7 @@ def _unit_name(units: str) -> str:
 
 @app.command()
 def predict(
-    m: float = typer.Option(..., "--m", help="Intruder mass [kg in SI; grain masses m in DEM units], > 0."),
+    mass: float = typer.Option(..., "--mass", help="Intruder mass [kg in SI; grain masses m in DEM units], > 0."),
     f0: float = typer.Option(0.0, "--f0", help="Static resistance at the surface f0 [N; m d/tau_c^2]."),
     k: float = typer.Option(0.0, "--k", help="Depth slope of f = f0 + k z [N/m; m/tau_c^2], >= 0."),
     b: float = typer.Option(0.0, "--b", help="Drag coefficient h = b [kg/m; m/d], >= 0."),
@@ -44,8 +44,9 @@ def predict(
 ):
     """Stopping depth z_stop and time t_stop of the law f = f0 + k z, h = b (closed forms).
 
-    JSON keys: units, unit_labels, m, f0, k, b, g, v0, K0, z_stop, t_stop, stops (null for a
-    never-stopping intruder's inf values), trajectory_file. One --v0 gives numbers, several give lists.
+    JSON keys: unit_system, units (the unit of each value), mass, f0, k, b, g, v0, K0, z_stop,
+    t_stop, stops (null for a never-stopping intruder's inf values), trajectory (the CSV
+    written, or null). One --v0 gives numbers, several give lists.
     """
     import numpy as np
 
@@ -54,17 +55,18 @@ def predict(
     from ..models.poncelet import PonceletLaw
 
     u = _unit_name(units)
+    m = mass
+    _check_physical(mass=mass, f0=f0, k=k, b=b, g=g, v0=v0)
     law = PonceletLaw.linear(m, f0=f0, k=k, b=b, g=g)
     v = np.asarray(v0, dtype=float)
     zs = np.atleast_1d(law.z_stop(v))
     ts = np.atleast_1d(law.t_stop(v))
     single = len(v0) == 1
     pick = (lambda x: float(x[0])) if single else (lambda x: [float(y) for y in x])
-    summary = {"units": u, "unit_labels": {q: UNIT_LABELS[u][q] for q in ("m", "f", "k", "h", "v", "g", "K", "z", "t")},
-               "m": m, "f0": f0, "k": k, "b": b, "g": g, "v0": pick(v), "K0": pick(0.5 * m * v**2),
+    summary = {"unit_system": u, "mass": m, "f0": f0, "k": k, "b": b, "g": g, "v0": pick(v), "K0": pick(0.5 * m * v**2),
                "z_stop": pick(zs), "t_stop": pick(ts),
                "stops": bool(np.isfinite(zs[0])) if single else [bool(x) for x in np.isfinite(zs)],
-               "trajectory_file": None}
+               "trajectory": None}
     if trajectory is not None:
         from ..errors import InputError
 
@@ -76,8 +78,43 @@ def predict(
         df.columns = [f"t [{L['t']}]", f"z [{L['z']}]", f"v [{L['v']}]", f"a [{L['a']}]"]
         with atomic_path(trajectory) as tmp:
             df.to_csv(tmp, index=False)
-        summary["trajectory_file"] = str(trajectory)
-    emit(summary, as_json, title=f"Poncelet prediction ({u} units)")
+        summary["trajectory"] = str(trajectory)
+    emit(summary, as_json, title=f"Poncelet prediction ({u} units)", system=u)
+
+
+def _check_physical(**values) -> None:
+    """Exit 2 naming the flag for a non-finite value, a negative one, or g <= 0."""
+    import math
+
+    from ..errors import InputError
+
+    for name, v in values.items():
+        for x in (v if isinstance(v, (list, tuple)) else [v]):
+            if x is None:
+                continue
+            if not math.isfinite(x):
+                raise InputError(f"--{name.replace('_', '-')}: must be a finite number, got {x}")
+            if x < 0 or (name in ("mass", "g") and x == 0):
+                bound = "> 0" if name in ("mass", "g") else ">= 0"
+                raise InputError(f"--{name.replace('_', '-')}: must be {bound}, got {x}")
+
+
+def _fit_summary(s: dict) -> dict:
+    """The fit's summary in the CLI vocabulary: unit_system, and units keyed by value name."""
+    from ..analysis.poncelet_fit import UNIT_LABELS
+    from .common import summary_units
+
+    s = dict(s)
+    system = s.pop("units")
+    s.pop("unit_labels", None)
+    methods = {k: {kk: vv for kk, vv in m.items() if kk != "units"} for k, m in s["methods"].items()}
+    names = {"mass": 1, "g": 1, **{k: 1 for m in methods.values() for k in m}}
+    L = UNIT_LABELS[system]
+    units = summary_units(names, system)
+    units.update({k: v for k, v in {"h_eff": L["h"], "f0_eff": L["f"], "b_prime": L["bprime"],
+                                    "z_ref": L["z"], "rms_v": L["v"]}.items() if k in names})
+    return {"unit_system": system, **{k: v for k, v in s.items() if k != "methods"},
+            "methods": methods, "units": units}
 
 
 def _parse_columns(spec: Optional[str]) -> Optional[dict]:
@@ -127,9 +164,10 @@ def fit(
 ):
     """Fit f(z), h(z) and (f0, k, b) to a set of trajectories by every method; write tables and plots.
 
-    Only the descending part (impact to the first zero of v) is used. JSON keys: units, unit_labels,
-    n_trajectories, mass, g, smoothing, methods (acceleration, energy, global: f0, k, b and *_err;
-    stop_depth: a, b_prime, c, h_eff, f0_eff), skipped, out_dir, files.
+    Only the descending part (impact to the first zero of v) is used. JSON keys: unit_system,
+    units (the unit of each value, by its name), n_trajectories, mass, g, smoothing, methods
+    (acceleration, energy, global: f0, k, b and *_err; stop_depth: a, b_prime, c, h_eff,
+    f0_eff), skipped (method: why), skipped_files (file of a folder: why), out, files.
     """
     from ..analysis.poncelet_fit import Smoothing, fit_all, load_trajectories
     from ..errors import InputError
@@ -141,15 +179,23 @@ def fit(
         raise InputError(f"--bins: must be >= 2, got {bins}")
     sm = Smoothing(method=smoothing, window=window, polyorder=polyorder, cutoff=cutoff,
                    use_measured=measured, trim=trim)
-    ts = load_trajectories(paths, mass=mass, g=g, units=u, columns=_parse_columns(columns),
-                           t_scale=t_scale, z_scale=z_scale, z_offset=z_offset,
-                           use_measured=measured)
+    _check_physical(mass=mass, g=g)
+    import warnings
+
+    with warnings.catch_warnings():  # skipped files are reported below, once
+        warnings.simplefilter("ignore")
+        ts = load_trajectories(paths, mass=mass, g=g, units=u, columns=_parse_columns(columns),
+                               t_scale=t_scale, z_scale=z_scale, z_offset=z_offset,
+                               use_measured=measured)
+    for name, why in ts.skipped.items():
+        console.print(f"[yellow]warning: skipped {name}[/yellow]: {why}")
     console.print(f"fitting {len(ts)} trajectories ({ts.units} units)")
     fr = None if (z_min is None and z_max is None) else (z_min, z_max)
     res = fit_all(ts, smoothing=sm, bins=bins, fit_range=fr, n_boot=n_boot, seed=seed, v_ref=v_ref)
     files = res.save(out)
-    summary = res.summary
-    summary["out_dir"] = str(out)
+    summary = _fit_summary(res.summary)
+    summary["skipped_files"] = dict(ts.skipped)
+    summary["out"] = str(out)
     summary["files"] = [str(p) for p in files]
     if as_json:
         emit(summary, True)

@@ -7,14 +7,15 @@ from typing import Optional
 
 import typer
 
-from .common import JSON_HELP, console, emit
+from .common import CACHE_DIR_HELP, JSON_HELP, console, emit
 
 _SCHED = ("Address of a running Dask scheduler (tcp://host:8786) to send the runs to, instead "
           "of a local cluster; see docs/sweeps.md for Slurm with dask-jobqueue.")
 _WORKERS = "Local cluster: number of worker processes (default: one per core)."
-_THREADS = ("numba threads per run (default: cores // workers, i.e. 1 with one worker per core, "
-            "so that runs do not oversubscribe the cores).")
-_CACHE = "Folder of the prepared-bed cache (default: $GRANIMPACT_CACHE or ~/.cache/granimpact/beds)."
+_THREADS = ("numba threads per run, >= 0; 0 or unset = all cores shared among the workers "
+            "(cores // workers, i.e. 1 with one worker per core, so that runs do not "
+            "oversubscribe the cores).")
+_CACHE = CACHE_DIR_HELP
 
 
 def register(app: typer.Typer) -> None:
@@ -26,7 +27,7 @@ def register(app: typer.Typer) -> None:
                                            "sweeps/<name>). Run it again to resume."),
         scheduler: Optional[str] = typer.Option(None, "--scheduler", help=_SCHED),
         workers: Optional[int] = typer.Option(None, "--workers", min=1, help=_WORKERS),
-        threads: Optional[int] = typer.Option(None, "--threads", min=1, help=_THREADS),
+        threads: Optional[int] = typer.Option(None, "--threads", min=0, help=_THREADS),
         retries: Optional[int] = typer.Option(None, "--retries", min=0, help="Resubmit a run "
                                               "whose worker died up to this many times "
                                               "(default: [sweep] retries, else 2)."),
@@ -39,7 +40,7 @@ def register(app: typer.Typer) -> None:
         """Run a grid and/or list of DEM impacts on Dask (resumable).
 
         Writes every run file into OUT/runs and the results table OUT/results.parquet (CSV
-        beside it): one row per run with all parameters, z_stop, t_stop, z_max, t_max,
+        beside it): one row per run with all parameters, z_stop, t_stop, z_max, t_at_z_max,
         z_final, rebound = z_max - z_final (depths in d, times in tau_c from first contact),
         overshoot, wall_s (seconds), status (ok/error/killed/pending) and error text.
         Exit code 0 when every run is ok, 1 when some failed, 2 on bad input, 130 on Ctrl-C.
@@ -67,7 +68,7 @@ def register(app: typer.Typer) -> None:
             console.print("[yellow]interrupted: finished runs are kept; run the same command "
                           "again to resume")
             raise typer.Exit(130)
-        emit(outcome.summary, as_json, title=f"sweep {sp.name}")
+        emit(outcome.summary, as_json, title=f"sweep {sp.name}", system="DEM")
         if outcome.counts.get("error", 0) or outcome.counts.get("killed", 0):
             raise typer.Exit(1)
 
@@ -89,7 +90,7 @@ def register(app: typer.Typer) -> None:
                                  "each). The propagation study repeats over bed seeds only."),
         scheduler: Optional[str] = typer.Option(None, "--scheduler", help=_SCHED),
         workers: Optional[int] = typer.Option(None, "--workers", min=1, help=_WORKERS),
-        threads: Optional[int] = typer.Option(None, "--threads", min=1, help=_THREADS),
+        threads: Optional[int] = typer.Option(None, "--threads", min=0, help=_THREADS),
         cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help=_CACHE),
         as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
     ):
@@ -114,13 +115,13 @@ def register(app: typer.Typer) -> None:
                           "again to resume")
             raise typer.Exit(130)
         if as_json:
-            emit(summary, True)
+            emit(summary, True, system="DEM")
         else:
             for ch in summary["checks"]:
                 tag = "[green]PASS" if ch["passed"] else "[red]FAIL"
                 info = " (informational)" if ch["informational"] else ""
                 console.print(f"{tag}[/]{info} {ch['name']}: {ch['detail']}")
-            emit({k: v for k, v in summary.items() if k != "checks"}, False,
+            emit({k: v for k, v in summary.items() if k != "checks"}, False, system="DEM",
                  title=f"reproduce {name}")
         if summary["failed"]:
             raise typer.Exit(1)

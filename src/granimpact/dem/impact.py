@@ -335,12 +335,12 @@ def _summary(series, sim, wall, cfg, ctx, tc, m_i, surface) -> dict:
     t_stop, z_stop = first_zero_crossing(t, vz, z)
     if after.any():
         k = np.argmax(np.where(after, z, -np.inf))
-        z_max, t_max, z_final = float(z[k]), float(t[k]), float(z[-1])
+        z_max, t_at_z_max, z_final = float(z[k]), float(t[k]), float(z[-1])
     else:
-        z_max = t_max = z_final = math.nan
+        z_max = t_at_z_max = z_final = math.nan
     n = sim.state.n
     return {
-        "z_stop": z_stop, "t_stop": t_stop, "z_max": z_max, "t_max": t_max, "z_final": z_final,
+        "z_stop": z_stop, "t_stop": t_stop, "z_max": z_max, "t_at_z_max": t_at_z_max, "z_final": z_final,
         "rebound": z_max - z_final, "overshoot": bool(z_max - z_final > 0.05),
         "steps": sim.steps, "particles": n, "grains": int(np.count_nonzero(sim.state.kind == GRAIN)),
         "wall_s": wall, "particle_steps_per_s": n * sim.steps / wall if wall > 0 else math.nan,

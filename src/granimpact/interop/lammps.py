@@ -170,7 +170,7 @@ def export_data(source, out=None, frames="all", steps: int = 0) -> dict:
     written for LAMMPS.
 
     ``frames``: for a run file, the one snapshot to write (an index, or "all" when the run has
-    exactly one; see `granimpact.io.exports.parse_frames`). Returns the summary: path (the
+    exactly one; see `granimpact.io.exports.parse_frames`). Returns the summary: out (the
     data file), input (the script, or None), input_note (why not), source, snapshot, particles.
     """
     import h5py
@@ -221,6 +221,6 @@ def export_data(source, out=None, frames="all", steps: int = 0) -> dict:
                     dump_file=path.with_suffix(".dump").name, dump_every=max(1, int(steps)))
     except InputError as exc:
         script, note = None, str(exc)
-    return {"path": str(path), "format": "lammps-data", "input": None if script is None else str(script),
+    return {"out": str(path), "format": "lammps-data", "input": None if script is None else str(script),
             "input_note": note, "source": str(source), "snapshot": snapshot, "particles": state.n,
             "files": [str(p) for p in (path, script) if p is not None]}

@@ -107,7 +107,7 @@ class ExportResult:
 
     @property
     def summary(self) -> dict:
-        return {"path": str(self.path), "format": self.format, "frames": self.frames,
+        return {"out": str(self.path), "format": self.format, "frames": self.frames,
                 "n_frames": len(self.frames), "particles": self.particles,
                 "files": [str(p) for p in self.files]}
 

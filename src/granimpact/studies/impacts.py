@@ -350,7 +350,7 @@ def condition_stats(res: pd.DataFrame, conds: list[Condition], study: Study) -> 
                "n_failed": int(((res["condition"] == c.key) & (res["status"] != "ok")).sum())}
         for col, dotted in study.condition_columns.items():
             row[col] = g[dotted].iloc[0]
-        for m in ("z_max", "z_final", "rebound", "rebound_first", "z_stop", "t_max", "t_stop"):
+        for m in ("z_max", "z_final", "rebound", "rebound_first", "z_stop", "t_at_z_max", "t_stop"):
             x = g[m].astype(float)
             row[f"{m}_mean"], row[f"{m}_std"] = x.mean(), x.std(ddof=1) if len(x) > 1 else math.nan
             row[f"{m}_min"], row[f"{m}_max"] = x.min(), x.max()
@@ -475,12 +475,12 @@ def _report(study, spec, stats, checks, res, wall_s, quick, vary, timing=()) -> 
               f"{100 * CLOSE:g} %, 'strongly reduced' <= {REDUCED:g} x. rebound = z_max - "
               "z_final; 'rise after 1st stop' = z_stop - min z(t > t_stop).", "",
               "## Per condition (mean ± std over repeats; depths in d, times in τ_c)", "",
-              "| condition | n | z_max | z_final | rebound | rise after 1st stop | z_stop | t_max "
+              "| condition | n | z_max | z_final | rebound | rise after 1st stop | z_stop | t_at_z_max "
               "| overshoot frac |",
               "|---|---|---|---|---|---|---|---|---|"]
     for key, r in stats.iterrows():
         lines.append(f"| {r['label']} | {int(r['n'])} | {_pm(r, 'z_max')} | {_pm(r, 'z_final')} | "
-                     f"{_pm(r, 'rebound')} | {_pm(r, 'rebound_first')} | {_pm(r, 'z_stop')} | {_pm(r, 't_max')} | "
+                     f"{_pm(r, 'rebound')} | {_pm(r, 'rebound_first')} | {_pm(r, 'z_stop')} | {_pm(r, 't_at_z_max')} | "
                      f"{r['overshoot_frac']:.2f} |")
     failed = res[res["status"].isin(["error", "killed"])]
     if len(failed):

@@ -26,7 +26,7 @@ from ..fileio import atomic_path, write_text_atomic
 #: dotted columns (``bed.n``, ``contact.grain.mu``, ``intruder.v0``, ...), with
 #: ``contact.intruder.*`` filled with the grain values when the config leaves it unset.
 RESULT_COLUMNS = [
-    "run_id", "name", "index", "status", "error", "z_stop", "t_stop", "z_max", "t_max",
+    "run_id", "name", "index", "status", "error", "z_stop", "t_stop", "z_max", "t_at_z_max",
     "z_final", "rebound", "overshoot", "wall_s", "sim_wall_s", "steps", "particles",
     "particle_steps_per_s", "t_contact", "contacted", "attempts", "worker", "bed_key", "file",
 ]

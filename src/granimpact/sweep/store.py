@@ -88,7 +88,7 @@ def results_table(spec: SweepSpec, out: str | Path) -> pd.DataFrame:
         s = rec.get("summary") or {}
         row = {"run_id": job.run_id, "name": job.name, "index": job.index, "status": status,
                "error": rec.get("error")}
-        for k in ("z_stop", "t_stop", "z_max", "t_max", "z_final"):
+        for k in ("z_stop", "t_stop", "z_max", "t_at_z_max", "z_final"):
             row[k] = s.get(k, math.nan)
             row[k] = math.nan if row[k] is None else float(row[k])
         row["rebound"] = row["z_max"] - row["z_final"]

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional, Sequence, Union
@@ -105,6 +107,11 @@ def from_arrays(t, z, v=None, a=None, *, mass, g, units="SI", label="") -> Traje
     return Trajectory(t=t, z=z, v=v, a=a, mass=mass, g=g, units=units, label=label)
 
 
+class ForeignFile(InputError):
+    """A file that holds no trajectory (no time or depth column, not a run file): skipped with
+    a warning when a folder search found it, an error when it was named."""
+
+
 _DEFAULT_COLUMNS = {"t": ("t", "time"), "z": ("z", "depth"), "v": ("v", "vz"), "a": ("a", "az")}
 
 
@@ -129,20 +136,39 @@ def load_csv(path: str | Path, *, mass, g, units="SI", columns: Optional[dict] =
         raise InputError(f"{path}: cannot read CSV ({exc})") from None
     cols = {}
     given = dict(columns or {})
+    # a header "z [m]" (as `poncelet predict --trajectory` writes) names column z in unit m
+    bare = {}
+    for c in df.columns:
+        m = re.fullmatch(r"\s*(.*?)\s*\[(.*)\]\s*", str(c))
+        bare[m.group(1) if m else str(c)] = (c, m.group(2).strip() if m else None)
     for role in ("t", "z", "v", "a"):
         if role in given:
-            if given[role] not in df.columns:
+            if given[role] in df.columns:
+                cols[role] = given[role]
+            elif given[role] in bare:
+                cols[role] = bare[given[role]][0]
+            else:
                 raise InputError(f"{path}: column {given[role]!r} (for {role}) not found; "
                                  f"columns are {list(df.columns)}")
-            cols[role] = given[role]
         else:
             for cand in _DEFAULT_COLUMNS[role]:
                 if cand in df.columns:
                     cols[role] = cand
                     break
+                if cand in bare:
+                    cols[role] = bare[cand][0]
+                    break
+    for role, name in cols.items():
+        unit = next((u for b, (c, u) in bare.items() if c == name and u is not None), None)
+        if unit is not None and (units or "SI") in UNIT_LABELS and \
+                unit != UNIT_LABELS[units or "SI"][role] and (t_scale, z_scale) == (1.0, 1.0):
+            raise InputError(f"--units: {path} column {name!r} is in {unit}, not in the "
+                             f"{units or 'SI'} unit {UNIT_LABELS[units or 'SI'][role]}; "
+                             "give the matching --units (or --t-scale/--z-scale)")
+
     for role in ("t", "z"):
         if role not in cols:
-            raise InputError(f"{path}: no column for {role}; give --columns {role}=NAME "
+            raise ForeignFile(f"{path}: no column for {role}; give --columns {role}=NAME "
                              f"(columns are {list(df.columns)})")
     if not use_measured:
         cols.pop("v", None)
@@ -184,6 +210,16 @@ def load_runfile(path: str | Path, use_measured=True) -> Trajectory:
                       label=Path(path).stem)
 
 
+def _is_run_file(path: Path) -> bool:
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return f.attrs.get("format") == "granimpact-run"
+    except OSError:
+        return False
+
+
 def load_trajectories(paths, *, mass=None, g=None, units=None, columns=None, t_scale=1.0,
                       z_scale=1.0, z_offset=0.0, use_measured=True) -> "TrajectorySet":
     """Load run files (.h5), CSV files, or folders of them (a sweep folder) into a set.
@@ -197,34 +233,57 @@ def load_trajectories(paths, *, mass=None, g=None, units=None, columns=None, t_s
         paths = [paths]
     files: list[Path] = []
     labels: dict = {}
+    in_folder: set = set()  # found by searching a folder: skipped with a warning if unusable
+    foreign: dict = {}
     for p in map(Path, paths):
         if p.is_dir():  # checkpoints of unfinished or blown-up runs are not run files
-            h5 = sorted(f for f in p.rglob("*.h5") if not f.name.endswith(".checkpoint.h5"))
+            h5 = []
+            for f in sorted(f for f in p.rglob("*.h5") if not f.name.endswith(".checkpoint.h5")):
+                if _is_run_file(f):
+                    h5.append(f)
+                else:  # a bed file, an export, anything else: not a trajectory
+                    foreign[str(f)] = "not a granimpact run file"
             found = h5 if h5 else sorted(p.rglob("*.csv"))
             files.extend(found)
+            in_folder.update(found)
             labels.update({f: str(f.relative_to(p).with_suffix("")) for f in found})
         elif p.exists():
             files.append(p)
         else:
             raise InputError(f"{p}: no such file or folder")
     if not files:
-        raise InputError(f"paths: no .h5 run files or .csv files found in {list(map(str, paths))}")
+        extra = f" ({len(foreign)} foreign .h5 files skipped)" if foreign else ""
+        raise InputError(f"paths: no .h5 run files or .csv files found in "
+                         f"{list(map(str, paths))}{extra}")
     h5_stems = {f.with_suffix("") for f in files if f.suffix.lower() == ".h5"}
     trajs = []
+    skipped: dict = dict(foreign)
+    for f, why in foreign.items():
+        warnings.warn(f"skipped {f}: {why}", stacklevel=2)
     for f in files:
         suf = f.suffix.lower()
-        if suf == ".h5":
-            trajs.append(load_runfile(f, use_measured=use_measured))
-        elif suf == ".csv":
-            if f.with_suffix("") in h5_stems:
-                continue
-            trajs.append(load_csv(f, mass=mass, g=g, units=units or "SI", columns=columns,
-                                  t_scale=t_scale, z_scale=z_scale, z_offset=z_offset,
-                                  use_measured=use_measured))
-        else:
-            raise InputError(f"{f}: unsupported file type {f.suffix!r} (use .h5 run files or .csv)")
+        try:
+            if suf == ".h5":
+                trajs.append(load_runfile(f, use_measured=use_measured))
+            elif suf == ".csv":
+                if f.with_suffix("") in h5_stems:
+                    continue
+                trajs.append(load_csv(f, mass=mass, g=g, units=units or "SI", columns=columns,
+                                      t_scale=t_scale, z_scale=z_scale, z_offset=z_offset,
+                                      use_measured=use_measured))
+            else:
+                raise ForeignFile(f"{f}: unsupported file type {f.suffix!r} (use .h5 run files or .csv)")
+        except ForeignFile as exc:  # not a trajectory at all; a broken trajectory is an error
+            if f not in in_folder:
+                raise
+            skipped[str(f)] = str(exc)
+            warnings.warn(f"skipped {f}: {exc}", stacklevel=2)
+            continue
         trajs[-1].label = labels.get(f, trajs[-1].label)
-    return TrajectorySet(trajs)
+    if not trajs and skipped:
+        raise InputError(f"paths: none of the files found could be used ({len(skipped)} skipped: "
+                         + "; ".join(skipped.values()) + ")")
+    return TrajectorySet(trajs, skipped=skipped)
 
 
 @dataclass
@@ -232,6 +291,7 @@ class TrajectorySet:
     """Trajectories of one intruder: same mass, same g, same unit system (checked)."""
 
     trajectories: list
+    skipped: dict = field(default_factory=dict)  #: files of a folder that were left out: why
 
     def __post_init__(self):
         self.trajectories = list(self.trajectories)
