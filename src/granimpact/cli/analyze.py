@@ -58,7 +58,7 @@ def fluctuations_cmd(
     runs: List[Path] = typer.Argument(..., help="Run files (DEM .h5), or CSV (columns t,F) / NPZ (t, F) force signals; pooled."),
     slow: str = typer.Option("poly", help="F_slow: 'poly' (polynomial fit) or 'savgol' (smoothing)."),
     order: int = typer.Option(3, help="Polynomial degree of F_slow, in [0, 12]."),
-    window: Optional[float] = typer.Option(None, help="Savgol window, in time units (tau_c)."),
+    window: Optional[float] = typer.Option(None, help="Savgol window [tau_c]."),
     min_slow_fraction: float = typer.Option(0.1, help="Use samples with F_slow > this x max(F_slow), in [0, 1)."),
     max_lag: Optional[float] = typer.Option(None, help="Largest autocorrelation lag (tau_c); default half the first run."),
     tau_method: str = typer.Option("efold", help="tau_d: 'efold' (first 1/e crossing), 'fit' (exp fit) or 'integral'."),
@@ -66,8 +66,8 @@ def fluctuations_cmd(
     bins: int = typer.Option(60, help="PDF bins, in [3, 10000]."),
     component: str = typer.Option("fy", help="Run files: force component 'fy' (vertical drag, default), 'fx' or 'magnitude'."),
     all_times: bool = typer.Option(False, "--all-times", help="Run files: keep samples after the intruder stops (vz <= 0)."),
-    t_min: Optional[float] = typer.Option(None, help="Analyse only t >= t_min (tau_c)."),
-    t_max: Optional[float] = typer.Option(None, help="Analyse only t <= t_max (tau_c)."),
+    t_min: Optional[float] = typer.Option(None, help="Analyse only t >= t_min [tau_c]."),
+    t_max: Optional[float] = typer.Option(None, help="Analyse only t <= t_max [tau_c]."),
     out: Optional[Path] = typer.Option(None, help=OUT_HELP),
     json_: bool = typer.Option(False, "--json", help=JSON_HELP),
 ):
@@ -119,8 +119,8 @@ _BL = typer.Option("first", help="Baseline per bin: 'first' frame, 'min' over ti
 _FRMIN = typer.Option(None, help="Fit the front / decay only for r >= this (d); default 2 kernel widths.")
 _FRMAX = typer.Option(None, help="Fit the front / decay only for r <= this (d); default r_max.")
 _MA = typer.Option(0.05, help="Drop bins whose amplitude is below this fraction of the largest, in [0, 1].")
-_TMIN = typer.Option(None, help="Use frames with t >= t_min (tau_c).")
-_TMAX = typer.Option(None, help="Use frames with t <= t_max (tau_c).")
+_TMIN = typer.Option(None, help="Use frames with t >= t_min [tau_c].")
+_TMAX = typer.Option(None, help="Use frames with t <= t_max [tau_c].")
 
 
 @app.command("spacetime")
@@ -175,7 +175,7 @@ def participation_cmd(
     reference: str = typer.Option("bed", help="f_ref: 'bed' (mean over all grains of the frame), 'region', or a number (m d/tau_c^2)."),
     region_width: float = typer.Option(math.pi, help="Angle of the region below the intruder (radians), in (0, 2 pi]."),
     front_speed: Optional[float] = typer.Option(None, help="Use r_front = v_f (t - t0) with this v_f (d/tau_c) instead of measuring it."),
-    front_t0: float = typer.Option(0.0, help="t0 of the given front (tau_c)."),
+    front_t0: float = typer.Option(0.0, help="t0 of the given front [tau_c]."),
     min_grains: int = typer.Option(5, help="Frames with fewer grains in the region get P = NaN."),
     quantity: str = _Q, slice_width: float = _SW, r_max: float = _RMAX, dr: float = _DR,
     kernel: str = _K, kernel_width: float = _KW, front_method: str = _FM,

@@ -315,7 +315,7 @@ def invert_cmd(
     f_sigma: float = F_SIGMA, field: str = FIELD, blur: float = BLUR, base: float = BASE,
     gap_level: float = GAP, light: float = LIGHT,
     balance: float = Opt(1.0, "--balance", help="Weight of the force and torque balance penalty, >= 0 (0 for accelerating grains)."),
-    workers: int = Opt(1, "--workers", help="Grains inverted in parallel (Dask threads), >= 1."),
+    workers: int = Opt(1, "--workers", min=1, help="Grains inverted in parallel (Dask threads), >= 1."),
     out: Path = Opt(Path("forces.csv"), "--out", help="CSV: grain, beta_deg, f_N, alpha_deg (from the inward normal, counter-clockwise), rms, seconds."),
     as_json: bool = Opt(False, "--json", help=JSON_HELP),
 ):

@@ -26,7 +26,7 @@ ApproxOpt = Annotated[str, typer.Option(
     "'drag-deceleration' (lambda = h/2m +- sqrt(h^2/4m^2 + Gamma^2)).")]
 JsonOpt = Annotated[bool, typer.Option("--json", help=JSON_HELP)]
 MassOpt = Annotated[Optional[float], typer.Option(
-    "--mass", help="Intruder mass in kg (default: bronze sheet, 20.49 kg/m^2 times the area).")]
+    "--mass", help="Intruder mass [kg] (default: bronze sheet, 20.49 kg/m^2 times the area).")]
 
 
 def _model(B0, h_inf, tip, approximation):
@@ -39,12 +39,13 @@ def _model(B0, h_inf, tip, approximation):
 def _report(shape, B0, h_inf, tip, approximation, as_json, extra=None):
     summary = _model(B0, h_inf, tip, approximation).evaluate(shape).summary
     summary.update(extra or {})
-    emit(summary, as_json, title=f"granimpact shape {shape.name}")
+    summary["units"] = {k: u for k, u in (("area", "m^2"), ("inertia", "kg m^2")) if k in summary}
+    emit(summary, as_json, title=f"granimpact shape {shape.name}", system="SI")
 
 
 @app.command()
 def circle(
-    diameter: Annotated[float, typer.Option("--diameter", help="Disk diameter D in m.")],
+    diameter: Annotated[float, typer.Option("--diameter", help="Disk diameter D [m].")],
     mass: MassOpt = None,
     B0: B0Opt = 7.6,
     h_inf: HInfOpt = 0.2,
@@ -62,7 +63,7 @@ def circle(
 def ogive(
     aspect: Annotated[float, typer.Option("--aspect", help="Nose aspect ratio a/b "
                                           "(a along the motion, b = D/2); dimensionless, > 0.")],
-    width: Annotated[float, typer.Option("--width", help="Width D = 2b in m.")],
+    width: Annotated[float, typer.Option("--width", help="Width D = 2b [m].")],
     tail: Annotated[float, typer.Option("--tail", help="Rectangular tail length L in m.")] = 0.0,
     mass: MassOpt = None,
     B0: B0Opt = 7.6,
@@ -81,13 +82,13 @@ def ogive(
 def triangle(
     slope: Annotated[float, typer.Option("--slope", help="Edge slope s = cot(half angle), "
                                          "dimensionless, >= 0.")],
-    width: Annotated[float, typer.Option("--width", help="Base width W in m.")],
+    width: Annotated[float, typer.Option("--width", help="Base width W [m].")],
     area: Annotated[Optional[float], typer.Option(
         "--area", help="Total area A in m^2; sets the tail length (give --area or --tail).")] = None,
     tail: Annotated[Optional[float], typer.Option(
         "--tail", help="Tail length L in m (instead of --area).")] = None,
     mass: MassOpt = None,
-    tip_radius: Annotated[float, typer.Option("--tip-radius", help="Tip rounding radius r in m "
+    tip_radius: Annotated[float, typer.Option("--tip-radius", help="Tip rounding radius r [m] "
                                               "(geometry only).")] = 1.5e-3,
     tip: TipOpt = True,
     B0: B0Opt = 7.6,
@@ -106,10 +107,10 @@ def triangle(
 
 @app.command("critical-slope")
 def critical_slope_cmd(
-    width: Annotated[float, typer.Option("--width", help="Base width W in m.")],
+    width: Annotated[float, typer.Option("--width", help="Base width W [m].")],
     area: Annotated[float, typer.Option("--area", help="Total area A in m^2 (fixed).")],
     mass: MassOpt = None,
-    tip_radius: Annotated[float, typer.Option("--tip-radius", help="Tip radius r in m.")] = 1.5e-3,
+    tip_radius: Annotated[float, typer.Option("--tip-radius", help="Tip radius r [m].")] = 1.5e-3,
     tip: TipOpt = True,
     B0: B0Opt = 7.6,
     h_inf: HInfOpt = 0.2,
