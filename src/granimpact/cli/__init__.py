@@ -39,8 +39,14 @@ def _print_version(value: bool) -> None:
 
 @app.callback()
 def _root(version: bool = typer.Option(False, "--version", callback=_print_version,
-                                       is_eager=True, help="print the package version and exit")):
-    pass
+                                       is_eager=True, help="print the package version and exit"),
+          verbose: int = typer.Option(0, "-v", "--verbose", count=True,
+                                      help="more log output on stderr (-v: debug messages)"),
+          quiet: bool = typer.Option(False, "-q", "--quiet",
+                                     help="log only warnings and errors on stderr")):
+    from .._util.logs import configure
+
+    configure(verbose, quiet)
 
 
 def main() -> None:
@@ -50,11 +56,22 @@ def main() -> None:
     try:
         app()
     except (InputError, ValidationError) as exc:
+        _traceback_if_verbose()
         print(f"error: {_describe(exc)}", file=sys.stderr)
         sys.exit(2)
     except SimulationBlowup as exc:
+        _traceback_if_verbose()
         print(f"error: simulation blew up: {exc}", file=sys.stderr)
         sys.exit(3)
+
+
+def _traceback_if_verbose() -> None:
+    """With -v (debug logging) an error also shows where it was raised."""
+    import logging
+    import traceback
+
+    if logging.getLogger("granimpact").isEnabledFor(logging.DEBUG):
+        traceback.print_exc()
 
 
 def _describe(exc) -> str:

@@ -34,7 +34,15 @@ def register(app: typer.Typer) -> None:
         retry_failed: bool = typer.Option(False, "--retry-failed", help="Also run again the "
                                           "runs recorded as failed by an earlier invocation."),
         cache_dir: Optional[Path] = typer.Option(None, "--cache-dir", help=_CACHE),
-        dry_run: bool = typer.Option(False, "--dry-run", help="List the runs and exit."),
+        cluster: Optional[str] = typer.Option(None, "--cluster", help="Run the workers as "
+                                              "batch jobs: slurm or pbs (dask-jobqueue, extra "
+                                              "'cluster'); --workers is then the number of jobs."),
+        cluster_config: Optional[Path] = typer.Option(None, "--cluster-config", help="YAML file "
+                                                      "in dask-jobqueue's layout (jobqueue: slurm: "
+                                                      "cores, memory, walltime, queue, ...); "
+                                                      "default ~/.config/dask/jobqueue.yaml."),
+        dry_run: bool = typer.Option(False, "--dry-run", help="List the runs (and, with "
+                                     "--cluster, the job script) and exit."),
         as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
     ):
         """Run a grid and/or list of DEM impacts on Dask (resumable).
@@ -50,20 +58,34 @@ def register(app: typer.Typer) -> None:
         from ..sweep import parse_spec, run_sweep
         from .common import RichSweepProgress
 
+        from ..errors import InputError
+
         sp = parse_spec(spec)
+        if cluster_config is not None and cluster is None:
+            raise InputError("--cluster-config: give --cluster slurm or pbs with it")
+        if cluster is not None and scheduler is not None:
+            raise InputError("--cluster starts its own scheduler: drop --scheduler")
+        script = None
+        if cluster is not None:
+            from ..sweep.cluster import job_script
+
+            script = job_script(cluster, cluster_config, threads=threads or sp.threads or 1)
         if dry_run:
             rows = [{"run_id": j.run_id, "params": j.params, "bed_key": j.bed_key} for j in sp.jobs]
             if as_json:
-                emit({"name": sp.name, "runs": rows}, True)
+                emit({"name": sp.name, "runs": rows, "job_script": script}, True)
             else:
                 for r in rows:
                     console.print(f"{r['run_id']}  bed {r['bed_key']}  {r['params']}")
                 console.print(f"{len(rows)} runs, {len({r['bed_key'] for r in rows})} beds")
+                if script is not None:
+                    console.print(f"job script ({cluster}):\n{script}", markup=False)
             return
         try:
             outcome = run_sweep(sp, out, scheduler=scheduler, workers=workers, threads=threads,
                                 retries=retries, retry_failed=retry_failed, cache_dir=cache_dir,
-                                progress=RichSweepProgress())
+                                progress=RichSweepProgress(), cluster=cluster,
+                                cluster_config=cluster_config)
         except KeyboardInterrupt:
             console.print("[yellow]interrupted: finished runs are kept; run the same command "
                           "again to resume")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -21,6 +22,8 @@ from .simulation import Simulation
 from .writers import (CheckpointWriter, ImpactRecorder, Periodic, SnapshotWriter, StopAfterContact,
                       StopAtRest, StopWithoutContact, TimeInterval, series_arrays)
 from .state import State
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -235,6 +238,8 @@ def _resumed_session(path: str | Path, threads: int | None) -> _Session:
             stop.load_state(d)
     sess.checkpoints.last_good, sess.checkpoints.last_resume = arrays, res
     sess.resumed = True
+    log.info("resuming %s from its checkpoint at t = %.6g tau_c (step %d, %d snapshots so far)",
+             run_path, state.time, sim.steps, sess.snapshots.count)
     return sess
 
 

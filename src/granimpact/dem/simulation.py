@@ -13,6 +13,7 @@ import numba
 import numpy as np
 
 from ..config import ContactConfig
+from .._util.logs import compile_notice, compiled
 from ..errors import InputError, SimulationBlowup
 from . import kernels
 from ..kinds import GRAIN
@@ -63,7 +64,8 @@ class Simulation:
         self.steps = 0
         self.t_start = state.time  # time = t_start + steps * dt, free of accumulated round-off
         self.clist = None
-        self.refresh()
+        with compile_notice("forces"):  # the first force pass compiles the kernels
+            self.refresh()
 
     # -- set-up -------------------------------------------------------------------------
     def refresh(self) -> None:
@@ -112,6 +114,15 @@ class Simulation:
         any of them fires, the elastic energy of that step is computed (``self.epair``) before
         they are called: writers first, then the stop conditions.
         """
+        if int(nsteps) > 0 and not compiled("step"):
+            with compile_notice("step"):  # the first step of the process compiles the integrator
+                reason = self._steps(1, writers, stops)
+            if reason is not None or int(nsteps) == 1:
+                return reason
+            nsteps = int(nsteps) - 1
+        return self._steps(nsteps, writers, stops)
+
+    def _steps(self, nsteps: int, writers: Sequence, stops: Sequence) -> str | None:
         s = self.state
         # A pair is missed only if its two bodies together moved more than its skin: small
         # bodies may move skin/2 each, a large body skin_big - skin/2.

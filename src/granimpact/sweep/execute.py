@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import json
+import logging
 import math
 import os
 import re
@@ -24,6 +25,8 @@ from ..io.bedfile import default_cache_dir
 from .spec import Job, STATUSES, SweepSpec
 from .store import _clean_temporaries, _write_plan, run_state, write_results
 from .tasks import _bed_task, _run_task
+
+log = logging.getLogger(__name__)
 
 
 # -- execution -----------------------------------------------------------------------------
@@ -82,12 +85,26 @@ class SweepOutcome:
 
 
 @contextlib.contextmanager
-def _dask_client(scheduler: str | None, workers: int, threads: int):
+def _dask_client(scheduler: str | None, workers: int, threads: int, cluster: str | None = None,
+                 cluster_config=None):
     import dask
     import logging
 
     from distributed import Client, LocalCluster
 
+    if cluster:
+        from .cluster import make_cluster
+
+        jq = make_cluster(cluster, cluster_config, workers, threads)
+        client = Client(jq)
+        try:
+            yield client
+        finally:
+            with contextlib.suppress(Exception):
+                client.close(timeout=10)
+            with contextlib.suppress(Exception):
+                jq.close(timeout=10)
+        return
     if scheduler:
         client = Client(scheduler, timeout="30s")
         try:
@@ -115,6 +132,17 @@ def _dask_client(scheduler: str | None, workers: int, threads: int):
                 cluster.close(timeout=10)
 
 
+def _announce(client, progress) -> None:
+    """Say where the Dask dashboard of the sweep is (when the scheduler serves one)."""
+    try:
+        link = client.dashboard_link
+    except Exception:  # no dashboard (bokeh missing) or a scheduler without one
+        return
+    if link:
+        log.debug("Dask dashboard: %s", link)
+        progress.message(f"Dask dashboard: {link}")
+
+
 def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
@@ -123,7 +151,8 @@ def run_sweep(spec: SweepSpec, out: str | Path | None = None, *, scheduler: str 
               workers: int | None = None, threads: int | None = None,
               retries: int | None = None, retry_failed: bool = False,
               cache_dir: str | Path | None = None, progress: "SweepProgress | None" = None, throttle: bool | None = None,
-              on_result: Callable[[dict], Any] | None = None) -> SweepOutcome:
+              on_result: Callable[[dict], Any] | None = None, cluster: str | None = None,
+              cluster_config: str | Path | None = None) -> SweepOutcome:
     """Run every unfinished run of ``spec`` on Dask and write the results table.
 
     Default: a local cluster of ``workers`` processes (one per core) with one Dask thread and
@@ -135,6 +164,8 @@ def run_sweep(spec: SweepSpec, out: str | Path | None = None, *, scheduler: str 
     need to see the whole queue; the scheduler's own ``allowed-failures`` then applies too).
     ``on_result(record)`` is called on the driver after each run. ``progress``: a
     `SweepProgress` that shows how far the sweep is (default: none; the CLI passes a bar).
+    ``cluster``: 'slurm' or 'pbs': ``workers`` batch jobs through dask-jobqueue, configured by
+    its config or ``cluster_config`` (`granimpact.sweep.cluster`); ``threads`` default 1 there.
     """
     progress = progress if progress is not None else SweepProgress()
     t_start = time.perf_counter()
@@ -148,7 +179,7 @@ def run_sweep(spec: SweepSpec, out: str | Path | None = None, *, scheduler: str 
     cache.mkdir(parents=True, exist_ok=True)
     ncores = default_workers()
     workers = workers or spec.workers or ncores
-    threads = threads or spec.threads or max(1, ncores // workers)
+    threads = threads or spec.threads or (1 if cluster else max(1, ncores // workers))
     retries = spec.retries if retries is None else retries
 
     states = {j.run_id: run_state(runs_dir, j.run_id)[0] for j in spec.jobs}
@@ -164,7 +195,8 @@ def run_sweep(spec: SweepSpec, out: str | Path | None = None, *, scheduler: str 
                 bed_wall = _execute(client, todo, runs_dir, cache, threads, retries, counts,
                          progress, on_result, spec.name, throttle)
             else:
-                with _dask_client(scheduler, workers, threads) as cl:
+                with _dask_client(scheduler, workers, threads, cluster, cluster_config) as cl:
+                    _announce(cl, progress)
                     bed_wall = _execute(cl, todo, runs_dir, cache, threads, retries, counts,
                              progress, on_result, spec.name, throttle)
     except KeyboardInterrupt:
