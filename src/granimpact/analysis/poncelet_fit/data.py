@@ -195,10 +195,10 @@ def load_runfile(path: str | Path, use_measured=True) -> Trajectory:
         raise InputError(f"{path}: DEM run files need granimpact.io.runfile ({exc})") from None
     try:
         run = load_run(path)
-    except InputError:
-        raise
+    except InputError as exc:  # not a run file, or unreadable: no trajectory in it
+        raise ForeignFile(str(exc)) from None
     except Exception as exc:
-        raise InputError(f"{path}: cannot read run file ({exc})") from None
+        raise ForeignFile(f"{path}: cannot read run file ({exc})") from None
     s = run.series
     for col in ("t", "z"):
         if col not in s.columns:
@@ -216,8 +216,8 @@ def _is_run_file(path: Path) -> bool:
     try:
         with h5py.File(path, "r") as f:
             return f.attrs.get("format") == "granimpact-run"
-    except OSError:
-        return False
+    except OSError:  # unreadable (e.g. half-written): the loader decides, and says why
+        return True
 
 
 def load_trajectories(paths, *, mass=None, g=None, units=None, columns=None, t_scale=1.0,
