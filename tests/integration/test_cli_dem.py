@@ -79,7 +79,7 @@ def test_impact_json_summary(tmp_path):
     p.write_text("[bed]\nn = 300\nwidth = 20.0\nheight = 20.0\n\n[intruder]\ndiameter = 4.0\n\n"
                  "[run]\nt_max = 20.0\nsnapshot_every = 10.0\n")
     r = cli("impact", "--config", str(p), "--v0", "0.5", "--json", "--out", str(tmp_path / "runs"),
-            "--cache", str(tmp_path / "cache"))
+            "--cache-dir", str(tmp_path / "cache"))
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     for k in ("z_stop", "t_stop", "z_max", "z_final", "steps", "particles", "wall_s",
@@ -87,6 +87,9 @@ def test_impact_json_summary(tmp_path):
         assert k in s
     assert s["v0"] == 0.5
     assert (tmp_path / "runs").joinpath(s["out"].split("/")[-1]).exists()
+    # one vocabulary (docs/cli.md): units keyed like the values, paths under out/files
+    assert s["units"]["z_stop"] == "d" and s["units"]["t_at_z_max"] == "tau_c"
+    assert s["units"]["wall_s"] == "s" and s["files"][0] == s["out"]
 
 
 def test_demo_quick(tmp_path):

@@ -25,7 +25,7 @@ FORMER_CONVENTIONS = dict(lever_arm="radius", spring="project", slide_reset="ela
 WALL_CLOCK = {"created", "timing", "provenance"}
 #: summary entries that name the code version (the bed-cache key includes an engine salt)
 CODE_KEYS = {"bed_key"}
-#: summary keys renamed since the files were made (old name: new name)
+#: keys of the summary attribute renamed since the files were made (old name: new name)
 RENAMED = {"t_max": "t_at_z_max"}
 
 
@@ -39,18 +39,20 @@ def _attrs(obj) -> dict:
     return {k: obj.attrs[k] for k in obj.attrs if k not in WALL_CLOCK}
 
 
-def _subset(old, new) -> bool:
-    """Every entry of ``old`` is in ``new`` with the same value (``new`` may have more)."""
+def _subset(old, new, renamed=None) -> bool:
+    """Every entry of ``old`` is in ``new`` with the same value (``new`` may have more);
+    ``renamed`` maps former top-level keys to their new names."""
+    renamed = renamed or {}
     if isinstance(old, dict):
         return isinstance(new, dict) and all(
-            RENAMED.get(k, k) in new and _subset(v, new[RENAMED.get(k, k)])
+            renamed.get(k, k) in new and _subset(v, new[renamed.get(k, k)])
             for k, v in old.items() if k not in CODE_KEYS)
     return old == new
 
 
-def _same_attr(a, b) -> bool:
+def _same_attr(a, b, renamed=None) -> bool:
     if isinstance(a, str) and a[:1] in "{[":
-        return _subset(json.loads(a), json.loads(b))
+        return _subset(json.loads(a), json.loads(b), renamed)
     return bool(np.array_equal(np.asarray(a), np.asarray(b)))
 
 
@@ -70,7 +72,8 @@ def test_run_file_bit_identical(model, tmp_path):
         a_old, a_new = _attrs(fo), _attrs(fn)
         assert sorted(a_old) == sorted(a_new)
         for k in a_old:
-            assert _same_attr(a_old[k], a_new[k]), f"root attribute {k} differs"
+            renamed = RENAMED if k == "summary" else None
+            assert _same_attr(a_old[k], a_new[k], renamed), f"root attribute {k} differs"
         n_datasets = 0
         for name, obj in old_items.items():
             other = new_items[name]
