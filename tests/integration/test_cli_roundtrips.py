@@ -65,7 +65,7 @@ BAD = [
     (["poncelet", "predict", "--mass", "0.2", "--f0", "nan", "--v0", "3"], "--f0"),
     (["poncelet", "predict", "--mass", "0.2", "--f0", "2.65", "--v0", "-1"], "--v0"),
     (["poncelet", "fit", "x.csv", "--mass", "0.2", "--g", "-1"], "--g"),
-    (["impact", "--v0", "nan"], "v0"),
+    (["impact", "--v0", "nan"], "--v0"),
     (["bed", "--threads", "-1"], "--threads"),
 ]
 

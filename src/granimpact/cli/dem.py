@@ -36,9 +36,14 @@ def build_config(config: Optional[Path] = None, base: dict | None = None, **flag
         "record_every": "run.record_every", "snapshot_every": "run.snapshot_every",
         "stop_at_rest": "run.stop_at_rest", "threads": "run.threads",
     }
+    from ..errors import InputError
+
     for key, value in flags.items():
         if value is not None:
-            cfg = set_path(cfg, paths[key], value)
+            try:
+                cfg = set_path(cfg, paths[key], value)
+            except InputError as exc:  # name the flag the user typed, and the config field
+                raise InputError(f"--{key.replace('_', '-')}: {exc}") from None
     return cfg
 
 
