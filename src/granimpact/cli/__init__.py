@@ -17,7 +17,7 @@ app = typer.Typer(
     rich_markup_mode=None,  # units such as [d/tau_c] are literal text, not markup
 )
 
-from . import analyze, dem, export, photoelastic, poncelet, shape, sweep  # noqa: E402
+from . import analyze, cache, dem, export, photoelastic, poncelet, shape, sweep  # noqa: E402
 
 dem.register(app)
 export.register(app)
@@ -25,6 +25,7 @@ sweep.register(app)
 app.add_typer(poncelet.app, name="poncelet")
 app.add_typer(shape.app, name="shape")
 app.add_typer(analyze.app, name="analyze")
+app.add_typer(cache.app, name="cache")
 photoelastic.register(app)
 
 
@@ -38,8 +39,14 @@ def _print_version(value: bool) -> None:
 
 @app.callback()
 def _root(version: bool = typer.Option(False, "--version", callback=_print_version,
-                                       is_eager=True, help="print the package version and exit")):
-    pass
+                                       is_eager=True, help="print the package version and exit"),
+          verbose: int = typer.Option(0, "-v", "--verbose", count=True,
+                                      help="more log output on stderr (-v: debug messages)"),
+          quiet: bool = typer.Option(False, "-q", "--quiet",
+                                     help="log only warnings and errors on stderr")):
+    from .._util.logs import configure
+
+    configure(verbose, quiet)
 
 
 def main() -> None:
@@ -49,11 +56,22 @@ def main() -> None:
     try:
         app()
     except (InputError, ValidationError) as exc:
+        _traceback_if_verbose()
         print(f"error: {_describe(exc)}", file=sys.stderr)
         sys.exit(2)
     except SimulationBlowup as exc:
+        _traceback_if_verbose()
         print(f"error: simulation blew up: {exc}", file=sys.stderr)
         sys.exit(3)
+
+
+def _traceback_if_verbose() -> None:
+    """With -v (debug logging) an error also shows where it was raised."""
+    import logging
+    import traceback
+
+    if logging.getLogger("granimpact").isEnabledFor(logging.DEBUG):
+        traceback.print_exc()
 
 
 def _describe(exc) -> str:

@@ -37,7 +37,7 @@ GrainOpt = Annotated[float, typer.Option(
 NVertOpt = Annotated[int, typer.Option(
     "--n-vertices", help="Vertices of a polygonised curved outline (with --dem), >= 3.")]
 MassOpt = Annotated[Optional[float], typer.Option(
-    "--mass", help="Intruder mass in kg (default: bronze sheet, 20.49 kg/m^2 times the area).")]
+    "--mass", help="Intruder mass [kg] (default: bronze sheet, 20.49 kg/m^2 times the area).")]
 
 
 def _model(B0, h_inf, tip, approximation):
@@ -69,12 +69,13 @@ def _report(shape, B0, h_inf, tip, approximation, as_json, extra=None, dem=False
     summary.update(extra or {})
     if dem:
         summary["dem"] = dem_geometry(shape, grain_diameter, n_vertices)
-    emit(summary, as_json, title=f"granimpact shape {shape.name}")
+    summary["units"] = {k: u for k, u in (("area", "m^2"), ("inertia", "kg m^2")) if k in summary}
+    emit(summary, as_json, title=f"granimpact shape {shape.name}", system="SI")
 
 
 @app.command()
 def circle(
-    diameter: Annotated[float, typer.Option("--diameter", help="Disk diameter D in m.")],
+    diameter: Annotated[float, typer.Option("--diameter", help="Disk diameter D [m].")],
     mass: MassOpt = None,
     B0: B0Opt = 7.6,
     h_inf: HInfOpt = 0.2,
@@ -95,7 +96,7 @@ def circle(
 def ogive(
     aspect: Annotated[float, typer.Option("--aspect", help="Nose aspect ratio a/b "
                                           "(a along the motion, b = D/2); dimensionless, > 0.")],
-    width: Annotated[float, typer.Option("--width", help="Width D = 2b in m.")],
+    width: Annotated[float, typer.Option("--width", help="Width D = 2b [m].")],
     tail: Annotated[float, typer.Option("--tail", help="Rectangular tail length L in m.")] = 0.0,
     mass: MassOpt = None,
     B0: B0Opt = 7.6,
@@ -117,13 +118,13 @@ def ogive(
 def triangle(
     slope: Annotated[float, typer.Option("--slope", help="Edge slope s = cot(half angle), "
                                          "dimensionless, >= 0.")],
-    width: Annotated[float, typer.Option("--width", help="Base width W in m.")],
+    width: Annotated[float, typer.Option("--width", help="Base width W [m].")],
     area: Annotated[Optional[float], typer.Option(
         "--area", help="Total area A in m^2; sets the tail length (give --area or --tail).")] = None,
     tail: Annotated[Optional[float], typer.Option(
         "--tail", help="Tail length L in m (instead of --area).")] = None,
     mass: MassOpt = None,
-    tip_radius: Annotated[float, typer.Option("--tip-radius", help="Tip rounding radius r in m "
+    tip_radius: Annotated[float, typer.Option("--tip-radius", help="Tip rounding radius r [m] "
                                               "(geometry only).")] = 1.5e-3,
     tip: TipOpt = True,
     B0: B0Opt = 7.6,
@@ -144,10 +145,10 @@ def triangle(
 
 @app.command("critical-slope")
 def critical_slope_cmd(
-    width: Annotated[float, typer.Option("--width", help="Base width W in m.")],
+    width: Annotated[float, typer.Option("--width", help="Base width W [m].")],
     area: Annotated[float, typer.Option("--area", help="Total area A in m^2 (fixed).")],
     mass: MassOpt = None,
-    tip_radius: Annotated[float, typer.Option("--tip-radius", help="Tip radius r in m.")] = 1.5e-3,
+    tip_radius: Annotated[float, typer.Option("--tip-radius", help="Tip radius r [m].")] = 1.5e-3,
     tip: TipOpt = True,
     B0: B0Opt = 7.6,
     h_inf: HInfOpt = 0.2,

@@ -399,7 +399,7 @@ def condition_stats(res: pd.DataFrame, conds: list[Condition], study: Study) -> 
                "n_failed": int(((res["condition"] == c.key) & (res["status"] != "ok")).sum())}
         for col, dotted in study.condition_columns.items():
             row[col] = g[dotted].iloc[0]
-        for m in ("z_max", "z_final", "rebound", "rebound_first", "z_stop", "z_rest", "t_max",
+        for m in ("z_max", "z_final", "rebound", "rebound_first", "z_stop", "z_rest", "t_at_z_max",
                   "t_stop", "t_rest", "packing"):
             if m not in g:
                 continue

@@ -121,14 +121,14 @@ def _report(study, spec, stats, checks, res, wall_s, quick, vary, timing=()) -> 
               "z_final; 'rise after 1st stop' = z_stop - min z(t > t_stop).", "",
               "## Per condition (mean ± std over repeats; depths in d, times in τ_c)", "",
               "| condition | n | z_max | z_final | rebound | rise after 1st stop | z_stop | z_rest "
-              "| t_max | overshoot frac | bed packing |",
+              "| t at z_max | overshoot frac | bed packing |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, r in stats.iterrows():
         z_rest = _pm(r, "z_rest") if "z_rest_mean" in r else "n/a"
         packing = f"{r['packing_mean']:.3f}" if "packing_mean" in r else "n/a"
         lines.append(f"| {r['label']} | {int(r['n'])} | {_pm(r, 'z_max')} | {_pm(r, 'z_final')} | "
                      f"{_pm(r, 'rebound')} | {_pm(r, 'rebound_first')} | {_pm(r, 'z_stop')} | "
-                     f"{z_rest} | {_pm(r, 't_max')} | {r['overshoot_frac']:.2f} | {packing} |")
+                     f"{z_rest} | {_pm(r, 't_at_z_max')} | {r['overshoot_frac']:.2f} | {packing} |")
     if study.name == "friction":
         lines += _preparation_table(stats)
     failed = res[res["status"].isin(["error", "killed"])]
