@@ -25,8 +25,9 @@ VOLATILE = {"created", "timing", "provenance"}  # wall-clock and machine attribu
 
 # Model 1 (tangential springs), checkpoints every 3.7 tau_c (not aligned with the 5 tau_c
 # chunks between progress calls nor with the 10 tau_c snapshots).
-def config():
-    cfg = tiny_config(run={"checkpoint_every": 3.7, "t_max": 30.0})
+def config(shape: str = "disk"):
+    intruder = {"shape": "triangle", "slope": 1.0, "theta0": 0.05} if shape != "disk" else {}
+    cfg = tiny_config(run={"checkpoint_every": 3.7, "t_max": 30.0}, intruder=intruder)
     return cfg.model_copy(update={"contact": cfg.contact.with_model(1)})
 
 
@@ -77,8 +78,9 @@ def cache(tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_killed_run_resumes_bit_identical(cache, tmp_path):
-    cfg = config()
+@pytest.mark.parametrize("shape", ["disk", "triangle"])  # a shaped intruder is rebuilt from its config
+def test_killed_run_resumes_bit_identical(cache, tmp_path, shape):
+    cfg = config(shape)
     cfg_file = tmp_path / "cfg.json"
     cfg_file.write_text(cfg.model_dump_json())
     out, marker = tmp_path / "killed" / "r.h5", tmp_path / "ready"

@@ -322,10 +322,15 @@ def _resumed_session(path: str | Path, threads: int | None) -> _Session:
                          "run file, or by an older granimpact)")
     cfg = ImpactConfig.model_validate_json(cfg_json)
     # copies: building the simulation recomputes forces in place, the checkpoint's stay
+    body = intruder_body(cfg.intruder)
     state = State(**{f.name: (np.copy(v) if isinstance(v := arrays[f.name], np.ndarray) else v.item())
-                     for f in fields(State)})
+                     for f in fields(State) if f.name != "shapes"},
+                  shapes=[body] if body is not None else [])
     sim = _simulation(cfg, state, threads)
     sim.restore(arrays)
+    if body is not None:
+        idx = int(res["context"]["index"])
+        sim.constrain(idx, fixed_x=cfg.intruder.fixed_x, fixed_rotation=cfg.intruder.fixed_rotation)
     remove_temporaries(run_path)
     sess = _compose(cfg, sim, res["context"], run_path, e0=res["recorder"]["e0"])
     sess.recorder.load_state({**res["recorder"], "rows": res["rows"]})

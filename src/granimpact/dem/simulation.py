@@ -315,6 +315,8 @@ class Simulation:
         out = {}
         for obj in (self.state, self.clist):
             for f in fields(obj):
+                if f.name == "shapes":  # rigid shapes are rebuilt from the config on restart
+                    continue
                 v = getattr(obj, f.name)
                 out[f.name] = v.copy() if isinstance(v, np.ndarray) else v
         out.update(epair=self.epair.copy(), steps=self.steps, t_start=self.t_start)
@@ -329,6 +331,8 @@ class Simulation:
 
         s = self.state
         for f in fields(s):
+            if f.name == "shapes":  # the simulation was made for the same bodies
+                continue
             v = arrays[f.name]
             setattr(s, f.name, np.array(v) if isinstance(getattr(s, f.name), np.ndarray) else type(getattr(s, f.name))(v))
         self.clist = ContactList(**{f.name: (np.array(arrays[f.name]) if f.name != "builds"
