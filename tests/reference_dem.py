@@ -1,6 +1,6 @@
 """An independent, deliberately simple O(N^2) numpy implementation of the granimpact DEM model.
 
-Written from the specification (docs/physics.md section 1.7 and the docstring of
+Written from the specification (docs/docs/theory.md section 1.7 and the docstring of
 ``granimpact.dem.contact``), not from the engine's kernels: it imports nothing from
 ``granimpact.dem`` except the body-kind numbers, and recomputes every contact parameter from its
 formula. It exists only to check the engine (tests/test_reference.py), so it favours clarity over
@@ -35,7 +35,7 @@ GRAIN, WALL, INTRUDER = 0, 1, 2
 
 
 def gamma_paper(e: float) -> float:
-    """gamma_n = -2 ln(e) / tau_c with tau_c = 1 (physics.md section 1.7)."""
+    """gamma_n = -2 ln(e) / tau_c with tau_c = 1 (docs/theory.md section 1.7)."""
     return -2.0 * math.log(e)
 
 

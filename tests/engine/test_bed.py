@@ -98,7 +98,7 @@ def test_bed_key_depends_on_inputs():
 @pytest.mark.parametrize("model", [1, 2])
 def test_default_bed(model, cache):
     """The paper's system: 6000 grains, L = 100 d, placed in W = 60 d, settling to ~56 d with
-    packing 0.85-0.86 (physics.md section 1.7)."""
+    packing 0.85-0.86 (docs/theory.md section 1.7)."""
     bed = prepare_bed(bed_config(model), cache_dir=cache, threads=1)
     check_bed(bed)
     assert bed.config.n == 6000 and bed.state.width == 100.0

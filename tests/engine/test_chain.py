@@ -9,7 +9,7 @@ it), and a least-squares line t_n = t0 + n d / v_f over bonds 10..48 gives v_f. 
 bonds are left out because the pulse is still forming there, the last ones because of the
 reflection at the free end.
 
-Theory (physics.md section 1.5, `granimpact.models.propagation`): t_c is the duration of a binary
+Theory (docs/theory.md section 1.5, `granimpact.models.propagation`): t_c is the duration of a binary
 collision of two grains (reduced mass m/2) at relative speed v0, `collision_time(k, alpha, 1/2,
 v0)`.
 
@@ -139,7 +139,7 @@ def test_linear_chain_front_speed():
     ratios = []
     for v0 in (0.1, 1.0):
         tc = collision_time(K, alpha, 0.5, v0)
-        # t_c = pi sqrt(m_eff/k) = tau_c for k = pi^2/2, and C(1) = pi^1.5/(2 sqrt 2) (physics.md)
+        # t_c = pi sqrt(m_eff/k) = tau_c for k = pi^2/2, and C(1) = pi^1.5/(2 sqrt 2) (docs/theory.md)
         assert tc == pytest.approx(1.0, rel=1e-12)
         assert C(1.0) == pytest.approx(math.pi**1.5 / (2 * math.sqrt(2)), rel=1e-12)
         t, f = strike_chain(alpha, v0, dt=tc / 100, duration=DURATION * tc)
@@ -164,7 +164,7 @@ def test_nonlinear_chain_front_scales_as_d_over_t_c():
     alpha = 1.4
     speeds = (0.1, 1.0)
     tcs = [collision_time(K, alpha, 0.5, v) for v in speeds]
-    # t_c ~ v0^((1-alpha)/(1+alpha)) = v0^(-1/6) (physics.md 1.5)
+    # t_c ~ v0^((1-alpha)/(1+alpha)) = v0^(-1/6) (docs/theory.md 1.5)
     assert tcs[0] / tcs[1] == pytest.approx(10 ** (1 / 6), rel=1e-12)
     dt = min(tcs) / 100
     vf = []

@@ -25,7 +25,7 @@ DT_DAMPED = 2e-4
 
 def linear_analytic(e: float, damping: str) -> tuple[float, float]:
     """(restitution, duration) of x'' + gamma x' + w0^2 x = 0 for two mean grains, computed
-    from the damping rate's formula (physics.md section 1.7), independently of contact.py."""
+    from the damping rate's formula (docs/theory.md section 1.7), independently of contact.py."""
     L = -math.log(e)
     w0 = math.sqrt(K / M_EFF)  # = pi
     gamma = -2 * math.log(e) if damping == "paper" else 2 * L * w0 / math.sqrt(math.pi**2 + L**2)
@@ -34,7 +34,7 @@ def linear_analytic(e: float, damping: str) -> tuple[float, float]:
 
 
 def power_law_duration(alpha: float, v: float, k: float = K, m_eff: float = M_EFF) -> float:
-    """t_c = 2 (delta_m / v) int_0^1 (1 - u^(a+1))^(-1/2) du for f = k x^alpha (physics.md 1.5);
+    """t_c = 2 (delta_m / v) int_0^1 (1 - u^(a+1))^(-1/2) du for f = k x^alpha (docs/theory.md 1.5);
     the integral is B(1/p, 1/2)/p, p = alpha + 1, written with gamma functions."""
     p = alpha + 1
     integral = G(1 / p) * G(0.5) / G(1 / p + 0.5) / p
@@ -42,8 +42,8 @@ def power_law_duration(alpha: float, v: float, k: float = K, m_eff: float = M_EF
     return 2 * delta_m / v * integral
 
 
-def test_integral_formula_matches_physics_md():
-    # physics.md: C(1) = pi^(3/2)/(2 sqrt 2) means t_c = pi sqrt(m_eff/k) for the linear spring
+def test_integral_formula_matches_theory_doc():
+    # docs/theory.md: C(1) = pi^(3/2)/(2 sqrt 2) means t_c = pi sqrt(m_eff/k) for the linear spring
     assert power_law_duration(1.0, 0.3) == pytest.approx(math.pi * math.sqrt(M_EFF / K), rel=1e-12)
     p = 2.4
     assert G(1 / p) * G(0.5) / G(1 / p + 0.5) / p == pytest.approx(
@@ -68,7 +68,7 @@ def test_head_on_linear_paper_damping(e):
     L = -math.log(e)
     e_actual = math.exp(-L / math.sqrt(1 - L**2 / math.pi**2))
     assert linear_analytic(e, "paper")[0] == pytest.approx(e_actual, rel=1e-12)
-    # the values tabulated in physics.md section 1.7
+    # the values tabulated in docs/theory.md section 1.7
     assert round(e_actual, 3) == {0.9: 0.900, 0.5: 0.491, 0.1: 0.034}[e]
     assert r["restitution"] == pytest.approx(e_actual, rel=5e-3)
     assert r["duration"] == pytest.approx(linear_analytic(e, "paper")[1], rel=5e-3)
@@ -84,7 +84,7 @@ def test_power_law_elastic_duration(speed):
 
 
 def test_power_law_duration_scales_with_speed():
-    """t_c ~ v^((1-alpha)/(1+alpha)) (physics.md Eq. tc): a factor 10 in speed gives 10^(-1/6)."""
+    """t_c ~ v^((1-alpha)/(1+alpha)) (docs/theory.md Eq. tc): a factor 10 in speed gives 10^(-1/6)."""
     cfg = ContactConfig(alpha=1.4, grain=dict(e=1.0, mu=0.0))
     t1 = binary_collision(cfg, "grain", speed=0.05, dt=2e-3)["duration"]
     t2 = binary_collision(cfg, "grain", speed=0.5, dt=2e-3)["duration"]

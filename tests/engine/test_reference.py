@@ -1,6 +1,6 @@
 """The engine against an independent brute-force numpy implementation of the same model.
 
-`reference_dem.ReferenceDEM` is written from physics.md section 1.7 and the contact.py docstring
+`reference_dem.ReferenceDEM` is written from docs/theory.md section 1.7 and the contact.py docstring
 only. Both integrate the same equations with the same velocity-Verlet scheme, so they differ only
 by the order of floating-point summations (the engine sums pair forces per body in slot order,
 the reference with np.bincount): about 1e-16 per step. The system is made mildly dissipative

@@ -57,7 +57,7 @@ def test_contact_check_json():
     r = cli("contact-check", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    # the paper's gamma_n = -2 ln e gives e_actual = exp(-L / sqrt(1 - L^2/pi^2)) (physics.md 1.7)
+    # the paper's gamma_n = -2 ln e gives e_actual = exp(-L / sqrt(1 - L^2/pi^2)) (docs/theory.md 1.7)
     L = math.log(2.0)
     assert out["restitution"] == pytest.approx(math.exp(-L / math.sqrt(1 - L**2 / math.pi**2)), rel=5e-3)
     assert out["duration"] > 1.0

@@ -58,7 +58,7 @@ def test_predict_json_matches_closed_form():
     assert len(lines) == 1  # exactly one JSON object on stdout
     out = json.loads(lines[0])
     A = F0 - M * G
-    z_ref = M / (2 * B) * math.log(1 + B * 9 / A)  # physics.md 1.2 item 6
+    z_ref = M / (2 * B) * math.log(1 + B * 9 / A)  # docs/theory.md 1.2 item 6
     t_ref = M / math.sqrt(B * A) * math.atan(3 * math.sqrt(B / A))
     assert out["z_stop"] == pytest.approx(z_ref, rel=1e-12)
     assert out["t_stop"] == pytest.approx(t_ref, rel=1e-12)

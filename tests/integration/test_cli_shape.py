@@ -37,7 +37,7 @@ def test_circle_json():
 
 def test_ogive_and_triangle_json():
     d = invoke_json("ogive", "--aspect", "2", "--width", "0.093", "--tail", "0.05", "--mass", "0.3")
-    assert d["I"] / 0.0465 == pytest.approx(0.94560, abs=6e-6)  # physics.md 1.3 table
+    assert d["I"] / 0.0465 == pytest.approx(0.94560, abs=6e-6)  # docs/theory.md 1.3 table
     t = invoke_json("triangle", "--slope", "1", "--width", "0.0965", "--area", "0.0107",
                     "--mass", "0.219")
     assert KEYS <= set(t)
@@ -54,7 +54,7 @@ def test_critical_slope_json():
     a = invoke_json("critical-slope", "--width", "0.0965", "--area", "0.0107", "--mass", "0.219")
     b = invoke_json("critical-slope", "--width", "0.0965", "--area", "0.0107", "--mass", "0.219",
                     "--no-tip")
-    assert 0.12 < a["s_c"] < 0.25 and 0.35 < b["s_c"] < 0.5  # physics.md 1.4: ~0.2 and ~0.4
+    assert 0.12 < a["s_c"] < 0.25 and 0.35 < b["s_c"] < 0.5  # docs/theory.md 1.4: ~0.2 and ~0.4
 
 
 def test_help_names_units():
@@ -76,7 +76,7 @@ def test_series_paper_writes_files(tmp_path):
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary leftovers
     og = {r["param"]: r["h0"] for r in d["rows"] if r["label"].startswith("ogive a/b=") and
           "small" not in r["label"]}
-    # physics.md 3 item 7: 1 : 0.709 : 0.547 at fixed width
+    # docs/theory.md 3 item 7: 1 : 0.709 : 0.547 at fixed width
     assert og[2.0] / og[1.0] == pytest.approx(0.709, abs=5e-4)
     assert og[3.0] / og[1.0] == pytest.approx(0.547, abs=5e-4)
 

@@ -3,7 +3,7 @@
 The checks are tested on synthetic run tables built from the theory they test, so that each
 can be seen to PASS on data that obeys the paper's statement and to FAIL on data that does not:
 
-* exponent: v_f = A v0^(1/6) (physics.md 1.5, alpha = 1.4) passes; v_f independent of v0 (what a
+* exponent: v_f = A v0^(1/6) (docs/theory.md 1.5, alpha = 1.4) passes; v_f independent of v0 (what a
   linear contact gives) and v_f ~ v0^(1/2) fail;
 * constant: v_f t_c/d = 2 within 2 % passes; v_f ~ v_b at fixed stiffness (so v_f t_c/d ~
   t_c ~ v0^(-1/6), a spread of 1.47 over a decade of v0, coefficient of variation 0.16) fails;
@@ -56,7 +56,7 @@ def test_plan_time_step_and_m_prime_range():
     mp = [p.m_prime for p in runs]
     # the issue asks for M' from about 0.05 to 1
     assert min(mp) < 0.05 and max(mp) == pytest.approx(1.0, rel=1e-9)
-    # M' = C(a) (v0/v_b)^(2/(a+1)) with v_b = sqrt(pi k/4) (physics.md 1.5)
+    # M' = C(a) (v0/v_b)^(2/(a+1)) with v_b = sqrt(pi k/4) (docs/theory.md 1.5)
     for p in runs:
         assert p.m_prime == pytest.approx(C(1.4) * (p.v0 / math.sqrt(math.pi * p.stiffness / 4))
                                           ** (2 / 2.4), rel=1e-9)
@@ -69,7 +69,7 @@ def test_plan_time_step_and_m_prime_range():
 def test_convention_table():
     conv = rp.convention_table(2.0)
     assert conv["a"] == pytest.approx(2.0)
-    assert conv["d"] == pytest.approx(4.0)  # C_d = 2 C_a (physics.md 1.5)
+    assert conv["d"] == pytest.approx(4.0)  # C_d = 2 C_a (docs/theory.md 1.5)
     assert conv["b"] == pytest.approx(2.0 * 2 ** (1 / 2.4))
 
 

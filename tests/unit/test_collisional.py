@@ -51,8 +51,8 @@ def test_ogive_I(k):
         assert I_functional(o, 0.0, method) == pytest.approx(ref, rel=1e-8)  # issue: 1e-8
 
 
-def test_ogive_I_over_b_matches_physics_md():
-    # values printed in physics.md 1.3 to 5 decimals
+def test_ogive_I_over_b_matches_theory_doc():
+    # values printed in docs/theory.md 1.3 to 5 decimals
     for k, val in ((1.0, 1.33333), (1.5, 1.10819), (2.0, 0.94560), (3.0, 0.72922)):
         assert ogive_I(k, 1.0) == pytest.approx(val, abs=6e-6)
     # the series used within |k^2 - 1| < 1e-4 joins both branches smoothly (error ~ e^3)
@@ -143,7 +143,7 @@ def test_polygon_edge_J_vs_quadrature_rotated_triangle(theta):
 
 def richardson(J, h=1e-4):
     """dJ/dtheta at 0 from J(h), J(2h), J(0) = 0. The vertical tail sides add a theta|theta| term
-    (physics.md 1.3), so plain differences err by O(h); this removes it, leaving O(h^2) ~ 1e-8."""
+    (docs/theory.md 1.3), so plain differences err by O(h); this removes it, leaving O(h^2) ~ 1e-8."""
     return 2 * J(h) / h - J(2 * h) / (2 * h)
 
 
@@ -211,7 +211,7 @@ def test_gamma2_changes_sign_exactly_once_along_triangle_family():
         res = critical_slope(W, A, M, model=model, n=40)
         assert res.sign_changes == 1
         assert np.all(res.gamma2[res.slopes < res.s_c] < 0) and np.all(res.gamma2[res.slopes > res.s_c] > 0)
-        # physics.md 1.4: s_c ~ 0.2 with the tip and ~ 0.4 without (values read off a plot)
+        # docs/theory.md 1.4: s_c ~ 0.2 with the tip and ~ 0.4 without (values read off a plot)
         assert lo < res.s_c < hi
         st = model.stability(Triangle(res.s_c, W, area=A, mass=M))
         assert abs(st.gamma2) < 1e-6  # brentq xtol 1e-10 in s, |dGamma^2/ds| ~ 200 /m^2
@@ -276,7 +276,7 @@ def test_poncelet_link_stopping_depth():
     f0 = 1.35 * M * g
     b = 7.6 * W / (1 + s * s) + 0.2 * (1 - math.exp(-2 * s))  # h0 by hand
     law = poncelet_law(t, f0=f0)
-    ref = M / (2 * b) * math.log(1 + b * v0**2 / (f0 - M * g))  # physics.md 1.2 item 6
+    ref = M / (2 * b) * math.log(1 + b * v0**2 / (f0 - M * g))  # docs/theory.md 1.2 item 6
     assert law.z_stop(v0) == pytest.approx(ref, rel=1e-9)
     from granimpact.models.collisional import predict_impact
 

@@ -3,7 +3,7 @@
 The synthetic experiments are generated here, independently of the code under test: free fall
 before the impact (exact), solve_ivp (DOP853, rtol 1e-11) of m z'' = m g - f - h v|v| in the bed,
 rest after the first stop; sampled at 10 kHz with 0.5 mm Gaussian tracking noise (the issue's
-numbers). Intruder: m = 0.2 kg, f = f0 + k z with f0 = 1.35 m g = 2.65 N (physics.md 3 item 3),
+numbers). Intruder: m = 0.2 kg, f = f0 + k z with f0 = 1.35 m g = 2.65 N (docs/theory.md 3 item 3),
 k = 30 N/m, h = b = 0.5 kg/m; ten drops at v0 = 1..6 m/s (stopping depths 5-28 cm).
 
 Tolerances: from a study over 8 noise seeds with the same settings (docs/poncelet.md, "Accuracy"),
@@ -121,7 +121,7 @@ def test_energy_method_recovers_law(linear_set):
     res = fit_energy(linear_set, n_boot=100)
     check(res, tol=(0.15, 0.11, 0.025))  # study: max errors 9.4 %, 7.2 %, 1.4 %
     assert res.reference == "K0 (impact)"
-    # S(z) = exp(-2 b z / m) for constant h (physics.md 1.2 item 4). Smoothed v scatters by
+    # S(z) = exp(-2 b z / m) for constant h (docs/theory.md 1.2 item 4). Smoothed v scatters by
     # ~0.02 m/s (2-4 % in K of the slow drops); seen over two seeds: < 3 % where >= 5
     # trajectories reach, < 5.5 % at the ends (3 trajectories)
     dev = np.abs(res.S / np.exp(-2 * B * res.z / M) - 1)

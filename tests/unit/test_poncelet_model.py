@@ -2,7 +2,7 @@
 
 References: direct ODE integration with scipy's solve_ivp (DOP853, rtol 1e-12, atol 1e-14, so
 errors ~1e-10 relative, far below the 1e-6 asked of the closed forms), closed forms written out
-here from docs/physics.md section 1.2, and brentq root finding.
+here from docs/docs/theory.md section 1.2, and brentq root finding.
 """
 
 import math
@@ -28,7 +28,7 @@ G_DEM = math.pi**2 / (2 * 4000.0)  # DEM gravity for k_n = 4000, in d/tau_c^2
 # (m, f0, k, b, g, v0 values): SI cases plus one in DEM units (lengths d, mass m, time tau_c)
 CASES = [
     pytest.param(0.2, 2.65, 30.0, 0.5, G, [0.3, 1.0, 3.0, 6.0], id="f0=1.35mg,k,b"),
-    pytest.param(0.219, 0.0, 200.0, 0.3, G, [0.5, 4.0, 16.0], id="physics.md-item6"),
+    pytest.param(0.219, 0.0, 200.0, 0.3, G, [0.5, 4.0, 16.0], id="docs/theory.md-item6"),
     pytest.param(0.2, 1.0, 30.0, 0.5, G, [0.0, 0.2, 2.0], id="f0<mg-sinks-first"),
     pytest.param(1.0, 20.0, 0.0, 2.0, G, [0.5, 3.0, 10.0], id="k=0"),
     pytest.param(0.5, 8.0, 0.0, 0.0, G, [0.5, 3.0], id="b=0,k=0"),
@@ -151,7 +151,7 @@ def test_printed_z_stop_formula_has_a_sign_error():
         den = f0 + k * zs + sign * c - m * G
         return m / (2 * b) * math.log(num / den)
 
-    assert rhs(-1) == pytest.approx(zs, rel=1e-10)  # corrected form (physics.md 4.1) holds
+    assert rhs(-1) == pytest.approx(zs, rel=1e-10)  # corrected form (docs/theory.md 4.1) holds
     assert abs(rhs(+1) - zs) > 0.1 * zs  # the printed form does not
 
 
@@ -159,7 +159,7 @@ def test_k0_limits_closed_forms_and_trends():
     m, f0, b = 0.2, 2.65, 0.5
     A = f0 - m * G
     v0 = np.array([0.5, 1.0, 3.0, 6.0, 30.0])
-    z_formula = m / (2 * b) * np.log(1 + b * v0**2 / A)  # physics.md 1.2 item 6
+    z_formula = m / (2 * b) * np.log(1 + b * v0**2 / A)  # docs/theory.md 1.2 item 6
     t_formula = m / np.sqrt(b * A) * np.arctan(v0 * np.sqrt(b / A))
     np.testing.assert_allclose(z_stop_linear(m, f0, 0.0, b, v0, g=G), z_formula, rtol=1e-13)
     np.testing.assert_allclose(t_stop_linear(m, f0, 0.0, b, v0, g=G), t_formula, rtol=1e-13)
@@ -172,8 +172,8 @@ def test_k0_limits_closed_forms_and_trends():
     assert np.all(np.diff(ts) > 0) and ts[-1] < t_inf and ts[-1] > 0.99 * t_inf
 
 
-def test_physics_md_trend6_values():
-    # physics.md 3 item 6: m = 0.219 kg, b = 0.3 kg/m, k = 200 N/m, f0 = 0: 70.9 -> 47.4 ms
+def test_theory_doc_trend6_values():
+    # docs/theory.md 3 item 6: m = 0.219 kg, b = 0.3 kg/m, k = 200 N/m, f0 = 0: 70.9 -> 47.4 ms
     ts = t_stop_linear(0.219, 0.0, 200.0, 0.3, [0.5, 16.0], g=G)
     np.testing.assert_allclose(ts * 1e3, [70.9, 47.4], atol=0.05)  # printed to 0.1 ms
 
@@ -245,7 +245,7 @@ def test_general_law_with_surface_transient_matches_ode():
         zq = z_ref * np.array([0.2, 0.6, 0.9])
         K_ref = ode_K(m, f, h, G, 0.5 * m * v0**2, zq)
         np.testing.assert_allclose(law.K(zq, v0), K_ref, atol=1e-6 * 0.5 * m * v0**2)
-    # exact solution of the K-equation (physics.md item 3) by independent nested quadrature
+    # exact solution of the K-equation (docs/theory.md item 3) by independent nested quadrature
     from scipy.integrate import quad
 
     Gf = lambda z: 2 / m * quad(h, 0, z, epsabs=1e-14)[0]  # noqa: E731

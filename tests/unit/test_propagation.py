@@ -1,6 +1,6 @@
-"""Force-propagation theory (physics.md 1.5, 1.7): C(alpha), t_c, v_f, M', material -> DEM.
+"""Force-propagation theory (docs/theory.md 1.5, 1.7): C(alpha), t_c, v_f, M', material -> DEM.
 
-Expected values come from physics.md's printed numbers, from closed forms, or from direct
+Expected values come from docs/theory.md's printed numbers, from closed forms, or from direct
 integration of the collision ODE with scipy's solve_ivp (independent of the code's Gamma-function
 formula).
 """
@@ -38,7 +38,7 @@ def ode_collision_time(K, alpha, mu, v):
 
 
 def test_C_linear_is_exact():
-    # physics.md: C(1) = pi^(3/2)/(2 sqrt 2), the linear spring t_c = pi sqrt(mu/K)
+    # docs/theory.md: C(1) = pi^(3/2)/(2 sqrt 2), the linear spring t_c = pi sqrt(mu/K)
     assert prop.C(1.0) == pytest.approx(math.pi**1.5 / (2 * math.sqrt(2)), rel=1e-14)
 
 
@@ -46,8 +46,8 @@ def test_C_linear_is_exact():
     "alpha, convention, expected",
     [(1.4, "a", 2.176), (1.5, "a", 2.214), (1.4, "b", 2.905), (1.4, "c", 3.260), (1.4, "d", 4.352)],
 )
-def test_C_table_of_physics_md(alpha, convention, expected):
-    # physics.md prints 4 significant figures: half a unit of the last digit is 5e-4
+def test_C_table_of_theory_doc(alpha, convention, expected):
+    # docs/theory.md prints 4 significant figures: half a unit of the last digit is 5e-4
     assert prop.C(alpha, convention) == pytest.approx(expected, abs=5e-4)
 
 
@@ -57,7 +57,7 @@ SI = dict(E=23e6, rho=1200.0, d=6e-3, w=3e-3)
 @pytest.mark.parametrize("alpha", [1.0, 1.4, 1.5, 2.0])
 @pytest.mark.parametrize("convention", ["a", "b", "c", "d"])
 def test_C_against_direct_integration(alpha, convention):
-    # Physical definitions of the conventions (physics.md 1.5): two disks of mass m_g with
+    # Physical definitions of the conventions (docs/theory.md 1.5): two disks of mass m_g with
     # f = K delta^alpha, K = E* w d^(1-alpha); (b) effective mass m_g; (c) K_eff = K / 2^alpha.
     m_g = SI["rho"] * math.pi * SI["d"] ** 2 * SI["w"] / 4
     K = SI["E"] * SI["w"] * SI["d"] ** (1 - alpha)
@@ -80,13 +80,13 @@ def test_collision_time_against_ode(alpha):
 
 
 def test_collision_time_vectorised_and_linear_dem_unit():
-    # physics.md 1.7: k = pi^2/2 and two mean grains (mu = 1/2) collide for exactly tau_c = 1
+    # docs/theory.md 1.7: k = pi^2/2 and two mean grains (mu = 1/2) collide for exactly tau_c = 1
     v = np.array([0.05, 0.7, 1.0])
     np.testing.assert_allclose(prop.collision_time(math.pi**2 / 2, 1.0, 0.5, v), 1.0, rtol=1e-14)
 
 
 def test_front_speed_exponent_and_scaling():
-    assert prop.front_speed_exponent(1.4) == pytest.approx(1 / 6, rel=1e-14)  # physics.md
+    assert prop.front_speed_exponent(1.4) == pytest.approx(1 / 6, rel=1e-14)  # docs/theory.md
     assert prop.front_speed_exponent(1.0) == 0.0
     # v_f / v_b ~ (v0/v_b)^(1/6): doubling v0 at fixed v_b multiplies v_f by 2^(1/6)
     vb = 100.0
@@ -95,7 +95,7 @@ def test_front_speed_exponent_and_scaling():
 
 
 def test_m_prime_matches_paper_materials_with_convention_d():
-    # physics.md 1.5: convention (d) with rho = 1.2 g/cm^3 (assumed) reproduces
+    # docs/theory.md 1.5: convention (d) with rho = 1.2 g/cm^3 (assumed) reproduces
     # M' = 0.087 / 0.27 / 0.64 for the paper's E* = 360 / 23 / 3 MPa at v0 = 5 m/s.
     # Tolerance: half a unit of the last printed digit.
     for E, expected, tol in [(360e6, 0.087, 5e-4), (23e6, 0.27, 5e-3), (3e6, 0.64, 5e-3)]:
@@ -108,17 +108,17 @@ def test_m_prime_matches_paper_materials_with_convention_d():
 
 
 def test_front_speed_hard_material_near_300_m_s():
-    # physics.md 1.5: v_f ~= 5.3 v0 / M'; the paper quotes "roughly 300 m/s" for the hard disks
+    # docs/theory.md 1.5: v_f ~= 5.3 v0 / M'; the paper quotes "roughly 300 m/s" for the hard disks
     vb = prop.v_b(360e6, 1200.0)
     d = 4.3e-3
     vf = prop.front_speed_scaling(1.4, 5.0, vb, d, "d")
     assert vf == pytest.approx(5.3 * 5.0 / prop.m_prime_material(1.4, 5.0, vb, "d"), rel=1e-12)
-    assert 250 < vf < 350  # "roughly 300 m/s"; physics.md gets 265-305 depending on M' rounding
+    assert 250 < vf < 350  # "roughly 300 m/s"; docs/theory.md gets 265-305 depending on M' rounding
 
 
 def test_material_to_dem_linear_reduces_to_pi2_over_2():
     # alpha = 1: f = E* w delta. With E* = k_n m g/(d w) the dimensional stiffness is the
-    # paper's k = k_n m g / d, which is pi^2/2 in DEM units (physics.md 1.7).
+    # paper's k = k_n m g / d, which is pi^2/2 in DEM units (docs/theory.md 1.7).
     d, w, rho, k_n, g = 4e-3, 3.2e-3, 1200.0, 4000.0, 9.81
     m = rho * math.pi * d**2 * w / 4
     E = k_n * m * g / (d * w)
@@ -156,7 +156,7 @@ def test_stiffness_for_m_prime(alpha, target):
 
 
 def test_linear_dem_speed_equals_m_prime():
-    # physics.md 1.7: for the linear law with k = pi^2/2, M' equals the DEM speed
+    # docs/theory.md 1.7: for the linear law with k = pi^2/2, M' equals the DEM speed
     for v0 in (0.05, 0.7, 1.0):
         assert prop.stiffness_for_m_prime(v0, v0, 1.0) == pytest.approx(math.pi**2 / 2, rel=1e-12)
 
