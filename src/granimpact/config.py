@@ -143,6 +143,16 @@ class BedConfig(_Strict):
     max_settle_time: float = Field(
         20000.0, gt=0.0, description="give up settling after this time, in tau_c"
     )
+    gravity_after: float = Field(
+        1.0, gt=0.0, le=1.0,
+        description="gravity of the bed after settling and of the impact, as a fraction of the "
+        "default g = pi^2/(2 k_n), in (0, 1]; below 1 the bed settled at g is relaxed to it "
+        "(dem.preload), which lowers the static contact forces (the preload) by this factor",
+    )
+    gravity_ramp: float = Field(
+        100.0, gt=0.0, le=10000.0,
+        description="time over which gravity is lowered to gravity_after, in tau_c, in (0, 1e4]",
+    )
 
     @model_validator(mode="after")
     def _fits(self):
@@ -224,8 +234,15 @@ class ImpactConfig(_Strict):
         """Hash of everything the settled bed depends on (its cache key); the grain-intruder
         contact is not among them."""
         contact = self.contact.model_dump(exclude={"intruder"})
-        return config_hash({"bed": self.bed.model_dump(), "contact": contact,
+        # the gravity fields enter only when used, so that default beds keep their keys
+        plain = {"gravity_after", "gravity_ramp"} if self.bed.gravity_after == 1.0 else None
+        return config_hash({"bed": self.bed.model_dump(exclude=plain), "contact": contact,
                             "dt": self.run.dt, "skin": self.run.skin, "engine": ENGINE_VERSION})
+
+    @property
+    def gravity(self) -> float:
+        """Gravity of the impact, d/tau_c^2: the contact's default times bed.gravity_after."""
+        return self.contact.gravity * self.bed.gravity_after
 
     def to_toml(self) -> str:
         return dump_toml(self.model_dump(exclude_none=True))

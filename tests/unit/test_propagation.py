@@ -176,3 +176,35 @@ def test_linear_dem_speed_equals_m_prime():
 def test_bad_input_raises_input_error(call):
     with pytest.raises(InputError):
         call()
+
+
+def test_infer_convention_against_hand_values():
+    """The paper's M' at v0 = 5 m/s from its E* (rho = 1200 kg/m^3 assumed), by hand:
+    v_b = sqrt(E*/rho) = 547.72 (hard, 360 MPa), 138.44 (medium, 23 MPa), 50.00 m/s (soft,
+    3 MPa); (v0/v_b)^(5/6) = 0.019968, 0.062817, 0.146780; the C each quoted M' (0.1, 0.3,
+    0.6) needs is M'/(v0/v_b)^(5/6) = 5.0080, 4.7758, 4.0877, geometric mean 4.6068, nearest
+    to C_d(1.4) = 2 C_a = 4.3519 (ln ratio 0.057; C_c = 3.260 is 0.35 away)."""
+    from granimpact.models.propagation import infer_convention
+
+    r = infer_convention()
+    assert r.v_b["soft"] == pytest.approx(50.0, rel=1e-12)
+    assert r.v_b["hard"] == pytest.approx(547.72, rel=1e-4)
+    # hand values carry 5 digits
+    assert r.c_fit["hard"] == pytest.approx(5.0080, rel=2e-4)
+    assert r.c_fit["medium"] == pytest.approx(4.7758, rel=2e-4)
+    assert r.c_fit["soft"] == pytest.approx(4.0877, rel=2e-4)
+    assert r.c_best == pytest.approx(4.6068, rel=2e-4)
+    assert r.convention == "d"
+    assert r.m_prime["d"]["soft"] == pytest.approx(4.3519 * 0.146780, rel=2e-4)  # 0.639
+    # C_fit ~ rho^(-1/2.4): d stays the nearest over the plausible densities 1.1-1.3 g/cm^3
+    for rho in (1100.0, 1300.0):
+        assert infer_convention(density=rho).convention == "d"
+    # the density at which d is exact: 1200 (4.6068/4.3519)^2.4 = 1375.7 kg/m^3
+    assert r.density_exact == pytest.approx(1375.7, rel=5e-4)
+    # data that need convention a are recognised as such
+    from granimpact.models.propagation import C, PAPER_MATERIALS, v_b
+    mats = {m: {"E_star": d["E_star"], "m_prime": C(1.4, "a") * (5.0 / v_b(d["E_star"], 1200.0))
+                ** (2 / 2.4)} for m, d in PAPER_MATERIALS.items()}
+    assert infer_convention(mats).convention == "a"
+    with pytest.raises(InputError):
+        infer_convention({})

@@ -220,13 +220,21 @@ def prepare_bed(cfg: ImpactConfig, cache_dir: str | Path | None = None, threads:
             return Bed.load(path)
         except (OSError, ValueError, KeyError, InputError):
             pass  # unreadable cache entry: prepare again and overwrite it
+    if cfg.bed.gravity_after != 1.0:  # preload control: the bed settled at g, relaxed to less
+        from .preload import relaxed_bed
+        bed = relaxed_bed(cfg, prepare_bed(cfg.model_copy(update={"bed": cfg.bed.model_copy(
+            update={"gravity_after": 1.0})}), cache_dir, threads, progress, use_cache), threads)
+        if use_cache:
+            bed.save(path)
+        return bed
     state = initial_state(cfg.bed)
     log = settle(state, cfg.bed, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin,
                  threads=threads or cfg.run.threads, progress=progress)
     state.vel[:] = 0.0  # the bed starts at rest; residual motion is reported in the stats
     state.omega[:] = 0.0
     state.time = 0.0
-    sim = Simulation(state, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin, threads=threads or cfg.run.threads)
+    sim = Simulation(state, cfg.contact, dt=cfg.run.dt, gravity=cfg.gravity, skin=cfg.run.skin,
+                     threads=threads or cfg.run.threads)
     stats = bed_statistics(state, sim.contacts(), cfg.bed.wall_diameter)
     stats.update(log)
     bed = Bed(state, cfg.bed, cfg.contact, stats, key)

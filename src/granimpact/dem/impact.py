@@ -106,7 +106,8 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
     m_i = ic.mass_value
     idx = state.append(pos=(x0, yc), vel=(0.0, -ic.v0), omega=0.0, radius=R, mass=m_i,
                        kind=INTRUDER)
-    sim = Simulation(state, cfg.contact, dt=rc.dt, skin=rc.skin, skin_big=max(1.0, rc.skin),
+    sim = Simulation(state, cfg.contact, dt=rc.dt, gravity=cfg.gravity, skin=rc.skin,
+                     skin_big=max(1.0, rc.skin),
                      rebuild_every=rc.rebuild_every, threads=threads)
     units = UnitSystem(k_n=cfg.contact.k_n)
     e0 = sum(sim.energies().values())
@@ -190,7 +191,7 @@ def _summary(series, sim, wall, cfg, bed, tc, m_i, surface) -> dict:
         "wall_s": wall, "particle_steps_per_s": n * sim.steps / wall if wall > 0 else math.nan,
         "threads": sim.threads, "t_contact": tc, "surface_local": surface,
         "surface_height": bed.stats.get("surface_height"), "intruder_mass": m_i,
-        "gravity": sim.gravity, "v0": cfg.intruder.v0, "x0": cfg.intruder.x * sim.state.width,
+        "gravity": sim.gravity, "gravity_scale": cfg.bed.gravity_after, "v0": cfg.intruder.v0, "x0": cfg.intruder.x * sim.state.width,
         "neighbor_builds": sim.clist.builds, "bed_key": bed.key, "status": "ok",
         "contacted": not math.isnan(tc),
     }

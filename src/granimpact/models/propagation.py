@@ -328,3 +328,84 @@ def dem_to_material(
     m = grain_mass(density, diameter, thickness)
     units = UnitSystem(d=float(diameter), k_n=float(k_n), g=float(g), grain_mass=m)
     return k * m / (float(thickness) * units.tau_c**2)
+
+
+# --------------------------------------------------------------------------------------------
+# Which C(alpha) convention the experiments' M' used
+# --------------------------------------------------------------------------------------------
+
+#: The experiments' photoelastic materials (seed paper, "Experimental Techniques"): E* [Pa]
+#: from plate compression, the two disk diameters [m], and the M' quoted for impacts at
+#: v0 ~= 5 m/s. The density is not given; ~1.1-1.3 g/cm^3 is typical of polyurethane and
+#: PSM-1, so `PAPER_DENSITY` = 1200 kg/m^3 is an assumption.
+PAPER_MATERIALS = {
+    "hard": {"E_star": 360e6, "diameters": (4.3e-3, 6.0e-3), "m_prime": 0.1},   # PSM-1
+    "medium": {"E_star": 23e6, "diameters": (6.0e-3, 9.0e-3), "m_prime": 0.3},  # Shore 80A
+    "soft": {"E_star": 3e6, "diameters": (6.0e-3, 9.0e-3), "m_prime": 0.6},     # Shore 60A
+}
+PAPER_V0 = 5.0          #: m/s
+PAPER_ALPHA = 1.4
+PAPER_DENSITY = 1200.0  #: kg/m^3 (assumed; not given in the paper)
+
+
+@dataclass
+class ConventionInference:
+    """Result of `infer_convention` (SI inputs; C and M' dimensionless).
+
+    ``c_fit``: per material, the C(alpha) that makes M' = C (v0/v_b)^(2/(alpha+1)) equal the
+    quoted M'; ``c_best``: their geometric mean (the least-squares C in log M');
+    ``convention``: the named convention nearest to it in log C; ``m_prime``: the M' each
+    convention predicts per material; ``density_exact``: the grain density at which the chosen
+    convention reproduces the quoted M' best (M' ~ rho^(1/(alpha+1)), so C_fit ~
+    rho^(-1/(alpha+1))); ``log_error``: |ln(c_best / C_convention)| per convention.
+    """
+
+    alpha: float
+    v0: float
+    density: float
+    v_b: dict
+    c_fit: dict
+    c_best: float
+    convention: str
+    log_error: dict
+    m_prime: dict
+    density_exact: float
+
+    @property
+    def summary(self) -> dict:
+        return {"alpha": self.alpha, "v0": self.v0, "density": self.density,
+                "v_b": self.v_b, "c_fit": self.c_fit, "c_best": self.c_best,
+                "convention": self.convention, "log_error": self.log_error,
+                "m_prime": self.m_prime, "density_exact": self.density_exact}
+
+
+def infer_convention(materials: dict | None = None, v0: float = PAPER_V0,
+                     density: float = PAPER_DENSITY,
+                     alpha: float = PAPER_ALPHA) -> ConventionInference:
+    """Which C(alpha) convention makes quoted M' values consistent with the material data.
+
+    ``materials``: name -> {"E_star": Pa, "m_prime": quoted M'} (default `PAPER_MATERIALS`);
+    ``v0`` the impact speed [m/s] (the relative speed of the grain collision), ``density``
+    [kg/m^3] the grain density. M' = v0 t_c/d = C (v0/v_b)^(2/(alpha+1)) does not depend on
+    the grain size, so the diameters do not enter. Each material gives the C it needs; the
+    geometric mean is compared with `C` of every convention.
+    """
+    materials = PAPER_MATERIALS if materials is None else materials
+    alpha = _check_alpha(alpha)
+    v0 = check_positive("v0", v0)
+    density = check_positive("density", density)
+    if not materials:
+        raise InputError("materials: need at least one material with E_star and m_prime")
+    p = 2.0 / (alpha + 1.0)
+    vb = {m: float(v_b(d["E_star"], density)) for m, d in materials.items()}
+    c_fit = {m: float(check_positive("m_prime", d["m_prime"])) / (v0 / vb[m]) ** p
+             for m, d in materials.items()}
+    c_best = float(np.exp(np.mean(np.log(list(c_fit.values())))))
+    log_err = {cv: abs(math.log(c_best / C(alpha, cv))) for cv in CONVENTIONS}
+    best = min(log_err, key=log_err.get)
+    mp = {cv: {m: float(C(alpha, cv) * (v0 / vb[m]) ** p) for m in materials}
+          for cv in CONVENTIONS}
+    # C_fit ~ rho^(-1/(alpha+1)): the density that brings c_best onto C(best)
+    rho_exact = density * (c_best / C(alpha, best)) ** (alpha + 1.0)
+    return ConventionInference(alpha, v0, density, vb, c_fit, c_best, best, log_err, mp,
+                               float(rho_exact))

@@ -83,6 +83,7 @@ from .registry import Check
 from ..errors import SimulationBlowup
 from ..io.bedfile import bed_path, default_cache_dir, read_bed
 from ..sweep import Job, SweepProgress, SweepSpec, apply_params, run_sweep
+from .propagation_checks import GRAVITY_RAMP, VARIANTS
 from .propagation_checks import ALPHA, BED_DT, DT_MAX, DT_PER_TC, K_N, MATERIALS, M_SPLIT, P_THRESHOLD, R_FIT_MIN, SIZES, SNAPSHOTS_PER_TC, V_SLOW, WALL_MARGIN, _ok, convention_table, material_stiffness, propagation_checks, run_frames
 from .propagation_report import propagation_report, write_propagation_outputs
 from .registry import register
@@ -120,13 +121,28 @@ def _size(size: str | None, quick: bool) -> str:
     return size
 
 
+def drop_positions(n: int) -> list[float]:
+    """``n`` drop positions (fractions of the box width) spread evenly around the centre:
+    x_j = 0.5 + (j - (n-1)/2)/n, so 1 gives 0.5 and 3 gives 1/6, 1/2, 5/6."""
+    if int(n) < 1:
+        raise InputError(f"positions must be >= 1, got {n}")
+    n = int(n)
+    return [0.5 + (j - 0.5 * (n - 1)) / n for j in range(n)]
+
+
 def plan(size: str = "quick", seeds: int = 1, materials: Sequence[str] | None = None,
-         speeds: Sequence[float] | None = None) -> list[PlannedRun]:
+         speeds: Sequence[float] | None = None, variant: str = "low_preload",
+         positions: int = 1) -> list[PlannedRun]:
     """The runs of the study at ``size`` ('tiny', 'quick' or 'full'), ``seeds`` beds per
-    material (bed.seed = 0 .. seeds-1)."""
+    material (bed.seed = 0 .. seeds-1), ``positions`` drop positions per bed
+    (`drop_positions`), in ``variant`` (a key of `VARIANTS`: the bed's gravity fraction)."""
     size = _size(size, False)
     if int(seeds) < 1:
         raise InputError(f"seeds must be >= 1, got {seeds}")
+    if variant not in VARIANTS:
+        raise InputError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
+    g_after = VARIANTS[variant]
+    xs = drop_positions(positions)
     sz = SIZES[size]
     materials = tuple(materials) if materials is not None else sz["materials"]
     speeds = tuple(speeds) if speeds is not None else sz["speeds"]
@@ -142,19 +158,26 @@ def plan(size: str = "quick", seeds: int = 1, materials: Sequence[str] | None = 
                     "contact.alpha": ALPHA, "contact.stiffness": k, "contact.k_n": K_N,
                     "contact.grain.e": 0.5, "contact.grain.mu": 0.5,
                     "contact.grain.kt_ratio": 0.0, "intruder.diameter": 10.0,
-                    "intruder.x": 0.5, "intruder.gap": 0.0, "run.dt": BED_DT}
+                    "intruder.x": 0.5, "intruder.gap": 0.0, "run.dt": BED_DT,
+                    "bed.gravity_after": g_after, "bed.gravity_ramp": GRAVITY_RAMP}
             bed_cfg = apply_params(ImpactConfig(), base)
-            for v0 in speeds:
+            for x, v0 in ((x, v0) for x in xs for v0 in speeds):
                 tc = float(collision_time(k, ALPHA, 0.5, v0))
                 dt = min(DT_MAX, tc / DT_PER_TC)
                 t_max = (sz["r_fit_max"] + WALL_MARGIN + 1.0) / V_SLOW * tc
                 cfg = apply_params(bed_cfg, {
                     "intruder.v0": float(v0), "run.dt": dt, "run.t_max": t_max,
                     "run.snapshot_every": tc / SNAPSHOTS_PER_TC, "run.checkpoint_every": 1e9,
-                    "run.record_every": 1})
+                    "run.record_every": 1, "intruder.x": float(x)})
                 rid = f"{mat}_s{seed}_v0={v0:g}"
+                if len(xs) > 1:
+                    rid = f"{mat}_s{seed}_x{x:.3f}_v0={v0:g}"
+                if g_after != 1.0:
+                    rid = f"g{g_after:g}_{rid}"
                 runs.append(PlannedRun(rid, mat, seed, k, float(v0), tc, float(v0) * tc,
-                                       float(v_b_dem(k)), cfg, bed_cfg, sz["r_fit_max"]))
+                                       float(v_b_dem(k)), cfg, bed_cfg, sz["r_fit_max"],
+                                       {"variant": variant, "x": float(x),
+                                        "gravity_scale": g_after}))
     return runs
 
 
@@ -231,6 +254,8 @@ def analyse_run(path: str | Path, r_fit_max: float | None = None, p_threshold: f
         row.setdefault("error", f"co-moving map: {exc}")
     # gravity prestress: the static force sum of a grain, over the bed, against F_c
     row["static_over_F_c"] = float(np.mean(f0.value)) / fc
+    row["preload_ratio"] = row["static_over_F_c"]
+    row["gravity_scale"] = float(c["bed"].get("gravity_after", 1.0))
     if fr is not None:
         ts = np.array([f.t for f in frames])
         disp = np.array([y_bottom0 - (f.intruder_pos[1] - f.intruder_radius) for f in frames])
@@ -265,7 +290,9 @@ def study_jobs(planned: Sequence[PlannedRun]) -> list[Job]:
     file is reused only for exactly the same config; beds are settled with the bed config's
     time step, whatever the impact's."""
     return [Job(f"{p.run_id}-{config_hash(p.config.model_dump())[:8]}", p.run_id, k,
-                {"material": p.material, "bed.seed": p.seed, "intruder.v0": p.v0},
+                {"material": p.material, "bed.seed": p.seed, "intruder.v0": p.v0,
+                 "intruder.x": p.config.intruder.x,
+                 "bed.gravity_after": p.config.bed.gravity_after},
                 p.config, p.bed_config) for k, p in enumerate(planned)]
 
 
@@ -273,21 +300,29 @@ def run_propagation(out: Path, quick: bool = False, seeds: int | None = None,
                     threads: int | None = None, cache_dir: str | Path | None = None,
                     progress: Callable[[int, int, str], None] | SweepProgress | None = None,
                     size: str | None = None, keep_runs: bool = True,
-                    scheduler: str | None = None, workers: int | None = None) -> dict:
+                    scheduler: str | None = None, workers: int | None = None,
+                    positions: int | None = None,
+                    variants: Sequence[str] | None = None) -> dict:
     """Run (or resume) the propagation study through the sweep runner and write its figures,
     table and report.
 
     Parameters
     ----------
-    out : folder for the outputs: ``propagation.csv`` (one row per run), ``report.md``,
-        ``summary.json``, figures ``propagation-mprime``, ``propagation-scaling``,
-        ``propagation-spacetime``, ``propagation-snapshots`` (``.png`` and ``.pdf``), and the
+    out : folder for the outputs: ``propagation.csv`` (one row per run, all variants),
+        ``report.md`` (every variant), ``summary.json``, figures ``propagation-mprime``,
+        ``propagation-scaling``, ``propagation-spacetime``, ``propagation-snapshots`` (``.png``
+        and ``.pdf``, of the first variant; ``<variant>/`` holds those of the others), and the
         sweep in ``sweep/`` (run files in ``sweep/runs/``, reused when their config matches,
         so a second call only analyses).
-    quick : the 'quick' size (1500 grains, 2 materials x 3 speeds, ~2 min) instead of 'full'
+    quick : the 'quick' size (1500 grains, 2 materials x 3 speeds) instead of 'full'
         (6000 grains, 3 materials x 5 speeds).
-    seeds : beds per material (bed seeds 0 .. seeds-1); every bed gets every speed. None: 2 for
-        'full' (the bed-to-bed scatter of v_f, ~5 %, exceeds the fit errors), 1 otherwise.
+    seeds : beds per material (bed seeds 0 .. seeds-1). None: 2 for 'quick' and 'full', 1 for
+        'tiny'.
+    positions : drop positions per bed (`drop_positions`). None: 3 for 'quick' and 'full',
+        1 for 'tiny'. Every bed and position gets every speed.
+    variants : keys of `VARIANTS` (the gravity of bed and impact); the first one's checks
+        decide ``all_passed``. None: ('low_preload',) for 'tiny', ('low_preload', 'gravity')
+        otherwise (the gravity-bound variant reuses the settled beds, so it costs only runs).
     threads : numba threads per worker (None: cores / workers).
     cache_dir : settled-bed cache (None: ``$GRANIMPACT_CACHE`` or ~/.cache/granimpact/beds).
     progress : a `SweepProgress`, or a function called as ``progress(done, total, label)``
@@ -297,14 +332,18 @@ def run_propagation(out: Path, quick: bool = False, seeds: int | None = None,
         space-time and snapshot figures.
     scheduler, workers : as for `granimpact.sweep.run_sweep`.
 
-    Returns a summary dict: size, out, files, runs (the table as records), checks, all_passed,
-    constants (v_f t_c/d below M' = 0.4 in every convention), wall_s.
+    Returns a summary dict: size, out, files, runs (the table as records), checks (of the first
+    variant; ``variants`` holds every variant's), all_passed, constants (v_f t_c/d below
+    M' = 0.4 in every C(alpha) convention), wall_s.
     """
     t_start = time.perf_counter()
     size = _size(size, quick)
-    seeds = (2 if size == "full" else 1) if seeds is None else int(seeds)
+    seeds = (1 if size == "tiny" else 2) if seeds is None else int(seeds)
+    positions = (1 if size == "tiny" else 3) if positions is None else int(positions)
+    variants = tuple(variants) if variants is not None else (
+        ("low_preload",) if size == "tiny" else ("low_preload", "gravity"))
     out = Path(out)
-    planned = plan(size, seeds)
+    planned = [p for v in variants for p in plan(size, seeds, variant=v, positions=positions)]
     jobs = study_jobs(planned)
     spec = SweepSpec(name=f"propagation-{size}", base=planned[0].config, jobs=jobs, retries=2,
                      description=f"granimpact reproduce propagation ({size})")
@@ -315,15 +354,17 @@ def run_propagation(out: Path, quick: bool = False, seeds: int | None = None,
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     bed_info = {}
     for p in planned:
-        name = f"{p.material}_s{p.seed}"
+        name = f"{p.material}_s{p.seed}" + ("" if p.extra["gravity_scale"] == 1.0
+                                            else f"_g{p.extra['gravity_scale']:g}")
         if name in bed_info:
             continue
         key = p.bed_config.bed_key()
         st = read_bed(bed_path(cache, key))["stats"] if bed_path(cache, key).exists() else {}
         bed_info[name] = {"material": p.material, "seed": p.seed, "stiffness": p.stiffness,
-                          "key": key, **{k: st.get(k) for k in (
+                          "key": key, "variant": p.extra["variant"], **{k: st.get(k) for k in (
                               "packing_fraction", "coordination", "surface_height",
-                              "rattler_fraction", "settle_wall_s")}}
+                              "rattler_fraction", "settle_wall_s", "ramp_wall_s", "at_rest",
+                              "wall_load_ratio", "ke_quenched")}}
     bed_wall = outcome.bed_wall_s
     status = dict(zip(outcome.results["run_id"], outcome.results["status"]))
     rows = []
@@ -333,40 +374,61 @@ def run_propagation(out: Path, quick: bool = False, seeds: int | None = None,
             continue
         row = analyse_run(path, r_fit_max=p.r_fit_max)
         row.update({"run_id": p.run_id, "material": p.material,
-                    "file": str(path.relative_to(out))})
+                    "file": str(path.relative_to(out)), **p.extra})
         rows.append(row)
     if not rows:
         raise SimulationBlowup(f"propagation: no run finished ({outcome.counts}); see "
                                f"{out / 'sweep' / 'runs'} for the error records")
-    first = ["run_id", "material", "seed", "stiffness", "v0", "t_c", "m_prime", "v_b",
-             "d_over_t_c", "v_f", "v_f_err", "vf_tc", "vf_tc_err", "v_f_comoving", "P", "P_bed",
-             "L_d", "n_fit", "n_frames", "dt", "steps", "wall_s"]
+    first = ["run_id", "variant", "material", "seed", "x", "stiffness", "v0", "t_c", "m_prime",
+             "v_b", "d_over_t_c", "v_f", "v_f_err", "vf_tc", "vf_tc_err", "v_f_comoving", "P",
+             "P_bed", "preload_ratio", "L_d", "n_fit", "n_frames", "dt", "steps", "wall_s"]
     table = pd.DataFrame(rows)
     table = table[[c for c in first if c in table] + [c for c in table if c not in first]]
-    checks = propagation_checks(table)
-    show = showcase(table)
-    files = write_propagation_outputs(out, table, checks, show, size)
+    per_variant, reports, files = {}, [], {}
+    for v in variants:
+        sub = table[table["variant"] == v]
+        if not len(sub):
+            continue
+        checks = propagation_checks(sub, preload_bound=v == "low_preload")
+        show = showcase(sub)
+        vout = out if v == variants[0] else out / v
+        vfiles = write_propagation_outputs(vout, sub, checks, show, size, root=out)
+        if v == variants[0]:
+            files = vfiles
+            keep = {sub.loc[i, "file"] for i in show.values()}
+        t = _ok(sub, "vf_tc", "m_prime")
+        low = t[t["m_prime"] < M_SPLIT]
+        const = float(low["vf_tc"].mean()) if len(low) else math.nan
+        main = [c for c in checks if not c.informational]
+        per_variant[v] = {"gravity_scale": VARIANTS[v], "n_runs": len(sub),
+                          "checks": [c.as_dict() for c in checks],
+                          "all_passed": bool(main) and all(c.passed for c in main),
+                          "constants": convention_table(const) if np.isfinite(const) else {},
+                          "files": vfiles}
+        reports.append(propagation_report(sub, checks, size, seeds, math.nan, bed_wall, vfiles,
+                                          {k: b for k, b in bed_info.items()
+                                           if b["variant"] == v}, variant=v,
+                                          positions=positions))
+    with atomic_path(out / "propagation.csv") as tmp:
+        table.to_csv(tmp, index=False, float_format="%.6g")
     if not keep_runs:
-        keep = {table.loc[i, "file"] for i in show.values()}
         for f in table["file"]:
             if f not in keep:
                 (out / f).unlink(missing_ok=True)
-    t = _ok(table, "vf_tc", "m_prime")
-    low = t[t["m_prime"] < M_SPLIT]
-    const = float(low["vf_tc"].mean()) if len(low) else math.nan
-    main = [c for c in checks if not c.informational]
     wall = time.perf_counter() - t_start
-    summary = {"study": "propagation", "size": size, "seeds": int(seeds), "out": str(out),
+    head = per_variant[variants[0]]
+    summary = {"study": "propagation", "size": size, "seeds": int(seeds),
+               "positions": positions, "variants": per_variant, "out": str(out),
                **files, "n_runs": len(table), "wall_s": wall, "bed_wall_s": bed_wall,
                "run_wall_s": float(np.nansum(table["wall_s"])),
-               "constants": convention_table(const) if np.isfinite(const) else {},
-               "checks": [c.as_dict() for c in checks],
-               "all_passed": bool(main) and all(c.passed for c in main),
+               "constants": head["constants"], "checks": head["checks"],
+               "all_passed": head["all_passed"],
                "runs": json.loads(table.to_json(orient="records"))}
     summary["beds"] = bed_info
     summary["failed"] = int(outcome.counts.get("error", 0) + outcome.counts.get("killed", 0))
-    write_text_atomic(out / "report.md", propagation_report(table, checks, size, seeds, wall,
-                                                            bed_wall, files, bed_info))
+    timing = (f"Wall time of this call: {wall:.0f} s (beds {bed_wall:.0f} s, runs "
+              f"{summary['run_wall_s']:.0f} s, the rest analysis and figures).")
+    write_text_atomic(out / "report.md", "\n\n".join([timing] + reports))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1, default=str))
     summary["report"] = str(out / "report.md")
     return summary
@@ -402,18 +464,19 @@ class PropagationStudy:
     def run(self, out: str | Path | None = None, *, quick: bool = False, repeats: int | None = None,
             vary: str | None = None, scheduler: str | None = None, workers: int | None = None,
             threads: int | None = None, cache_dir: str | Path | None = None, progress=None) -> dict:
-        """Run (or resume) the study; ``repeats`` are bed seeds per material, so ``vary``
-        may only be 'seed' (every bed gets every speed; drop positions do not apply)."""
-        if vary not in (None, "seed"):
-            raise InputError(f"vary: the propagation study repeats over bed seeds only "
-                             f"(--vary seed), got {vary!r}")
+        """Run (or resume) the study; ``repeats`` are bed seeds per material (``vary`` None or
+        'seed') or drop positions per bed (``vary`` 'x')."""
+        if vary not in (None, "seed", "x"):
+            raise InputError(f"vary: the propagation study repeats over bed seeds (--vary seed) "
+                             f"or drop positions (--vary x), got {vary!r}")
         if repeats is not None and repeats < 1:
             raise InputError(f"repeats must be >= 1, got {repeats}")
         out = Path(out) if out is not None else Path("reproduce") / (
             f"propagation{'-quick' if quick else ''}")
-        return run_propagation(out, quick=quick, seeds=repeats, threads=threads,
-                               cache_dir=cache_dir, progress=progress, scheduler=scheduler,
-                               workers=workers)
+        seeds, positions = (None, repeats) if vary == "x" else (repeats, None)
+        return run_propagation(out, quick=quick, seeds=seeds, positions=positions,
+                               threads=threads, cache_dir=cache_dir, progress=progress,
+                               scheduler=scheduler, workers=workers)
 
 
 register(PropagationStudy())

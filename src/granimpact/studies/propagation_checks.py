@@ -59,6 +59,16 @@ SNAPSHOTS_PER_TC = 3
 #: are <= g/drag = 0.025 d/tau_c, where t_c >= 0.5 tau_c for the hardest material).
 BED_DT = 0.02
 
+#: Study variants by the gravity of bed and impact, as a fraction of g = pi^2/(2 k_n):
+#: 'low_preload' (the paper's regime: the static contact forces well below the collision
+#: force F_c; 0.05 keeps static/F_c < 0.06 for every run of the full study) and 'gravity'
+#: (the default gravity, where the soft material's slow impacts meet contacts preloaded by
+#: about F_c).
+VARIANTS = {"low_preload": 0.05, "gravity": 1.0}
+#: Time over which gravity is lowered after settling, tau_c (a few wave transit times of the
+#: bed, so that the contacts unload quasi-statically).
+GRAVITY_RAMP = 100.0
+
 SIZES = {
     "tiny": {"width": 30.0, "height": 16.0, "n": 480, "materials": ("soft",),
              "speeds": (0.3, 1.0), "r_fit_max": 9.0},
@@ -288,11 +298,26 @@ def check_material_collapse(table: pd.DataFrame) -> list[Check]:
                   "; ".join(parts) + f"; spread {100 * spread:.1f} %", informational=True)]
 
 
-def propagation_checks(table: pd.DataFrame, alpha: float = ALPHA) -> list[Check]:
+def check_preload(table: pd.DataFrame, bound: float = LOW_PRESTRESS) -> list[Check]:
+    """The paper's regime: every run's preload ratio (mean static force sum of a grain over
+    F_c) below ``bound``."""
+    pre = table["preload_ratio"].astype(float) if "preload_ratio" in table else \
+        table["static_over_F_c"].astype(float)
+    worst = table.loc[pre.idxmax()] if len(pre) else None
+    return [Check("preload", f"every run has preload ratio static/F_c < {bound:g} (contacts "
+                  "loaded by the impact, not by gravity)", bool(len(pre) and pre.max() < bound),
+                  f"{len(pre)} runs, static/F_c {pre.min():.3g} – {pre.max():.3g}"
+                  + (f" (largest: {worst.get('run_id', '?')})" if worst is not None else ""))]
+
+
+def propagation_checks(table: pd.DataFrame, alpha: float = ALPHA,
+                       preload_bound: bool = False) -> list[Check]:
     """All trend checks of the study on its run table; then, as informational checks named
     ``*@low_prestress``, the same on the runs with static/F_c < `LOW_PRESTRESS` (where gravity
-    hardly precompresses the contacts, as in the paper's fast impacts)."""
-    out = check_v0_exponent(table, alpha)
+    hardly precompresses the contacts, as in the paper's fast impacts). ``preload_bound``:
+    also require every run below that bound (`check_preload`; the low-preload variant)."""
+    out = check_preload(table) if preload_bound else []
+    out += check_v0_exponent(table, alpha)
     out += check_low_m_constant(table, alpha)
     out += check_material_collapse(table)
     out += check_high_m_faster(table)
@@ -300,7 +325,7 @@ def propagation_checks(table: pd.DataFrame, alpha: float = ALPHA) -> list[Check]
     if "P_bed" in table:
         out += check_p_rises(table, "P_bed")
     out += check_tc_long(table)
-    if "static_over_F_c" in table:
+    if "static_over_F_c" in table and not preload_bound:
         sub = table[table["static_over_F_c"].astype(float) < LOW_PRESTRESS]
         extra = (check_v0_exponent(sub, alpha) + check_low_m_constant(sub, alpha)[:1]
                  + check_high_m_faster(sub, within=False) + check_p_rises(sub, "P"))

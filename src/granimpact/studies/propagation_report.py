@@ -172,15 +172,20 @@ def plot_snapshots(out: Path, table: pd.DataFrame, show: dict):
     return fig
 
 
-def write_propagation_outputs(out: Path, table: pd.DataFrame, checks, show: dict, size) -> dict:
+def write_propagation_outputs(out: Path, table: pd.DataFrame, checks, show: dict, size,
+                              root: Path | None = None) -> dict:
+    """Table and figures of one variant into ``out``; run files are found under ``root``
+    (the study folder; default ``out``)."""
+    root = out if root is None else root
+    out.mkdir(parents=True, exist_ok=True)
     files = {}
     with atomic_path(out / "propagation.csv") as tmp:
         table.to_csv(tmp, index=False, float_format="%.6g")
     files["table"] = str(out / "propagation.csv")
     for name, maker in (("mprime", lambda: plot_m_prime(table)),
                         ("scaling", lambda: plot_scaling(table)),
-                        ("spacetime", lambda: plot_spacetime(out, table, show)),
-                        ("snapshots", lambda: plot_snapshots(out, table, show))):
+                        ("spacetime", lambda: plot_spacetime(root, table, show)),
+                        ("snapshots", lambda: plot_snapshots(root, table, show))):
         try:
             fig = maker()
         except (InputError, ValueError, KeyError) as exc:  # a figure must not sink the study
@@ -196,15 +201,22 @@ def _f(x, fmt=".3f"):
     return format(x, fmt) if isinstance(x, (int, float)) and np.isfinite(x) else "—"
 
 
-def propagation_report(table, checks, size, seeds, wall, bed_wall, files, beds=None) -> str:
+def propagation_report(table, checks, size, seeds, wall, bed_wall, files, beds=None,
+                       variant: str = "gravity", positions: int = 1) -> str:
     sz = SIZES[size]
+    g_scale = float(table["gravity_scale"].iloc[0]) if "gravity_scale" in table else 1.0
     mats = ", ".join(f"{m} (M′(v0=1) = {MATERIALS[m]:g}, k = {material_stiffness(m):.4g})"
                      for m in sz["materials"])
-    lines = [f"# Force propagation at α = {ALPHA:g} ({size}) — paper Figs. M-prime-scaling, "
-             "spacetime-plots, vary-M", "",
+    pre = table["preload_ratio"].astype(float) if "preload_ratio" in table else None
+    lines = [f"# Force propagation at α = {ALPHA:g} ({size}, variant {variant}: gravity × "
+             f"{g_scale:g}) — paper Figs. M-prime-scaling, spacetime-plots, vary-M", "",
              f"- bed: {sz['n']} grains, {sz['width']:g} x {sz['height']:g} d placement box, "
-             f"r = 0.2, {seeds} seed(s) per material; e = 0.5, μ = 0.5, k_t = 0 (scale-free "
-             f"damping: e at every speed); k_n = {K_N:g} (g = {gravity_dem(K_N):.4g} d/τ_c²)",
+             f"r = 0.2, {seeds} seed(s) per material, {positions} drop position(s) per bed; "
+             f"e = 0.5, μ = 0.5, k_t = 0 (scale-free damping: e at every speed); k_n = {K_N:g} "
+             f"(settled at g = {gravity_dem(K_N):.4g} d/τ_c², impact at g × {g_scale:g}"
+             + (", reached by a linear ramp after settling" if g_scale != 1 else "") + ")",
+             f"- preload ratio (mean static force sum of a grain / F_c): "
+             + (f"{pre.min():.3g} – {pre.max():.3g}" if pre is not None and len(pre) else "—"),
              f"- materials (contact.stiffness, m d^(1−α)/τ_c²): {mats}",
              f"- speeds v0 = {', '.join(f'{v:g}' for v in sz['speeds'])} d/τ_c; intruder D_i = 10 d, "
              "mass 100 m, starting in contact at x = L/2",
@@ -218,12 +230,14 @@ def propagation_report(table, checks, size, seeds, wall, bed_wall, files, beds=N
              "the front, lower half plane, pooled over frames; P_bed: Σ|f| > 2 × the bed mean "
              "of the frame (static load included); static/F_c = mean static force sum of a "
              "grain over F_c (gravitational prestress)",
-             f"- wall time: {wall:.0f} s (beds {bed_wall:.0f} s, runs "
-             f"{np.nansum(table['wall_s']):.0f} s, the rest analysis and figures)"]
+             f"- run wall time of this variant: {np.nansum(table['wall_s']):.0f} s"]
     for name, b in sorted((beds or {}).items()):
         lines.append(f"- bed {name}: packing fraction {_f(b.get('packing_fraction'))}, "
                      f"coordination {_f(b.get('coordination'), '.2f')}, surface "
-                     f"{_f(b.get('surface_height'), '.1f')} d")
+                     f"{_f(b.get('surface_height'), '.1f')} d"
+                     + (f", relaxed to g × {g_scale:g}: at rest {b.get('at_rest')}, bottom-wall "
+                        f"load / weight {_f(b.get('wall_load_ratio'))}"
+                        if b.get("wall_load_ratio") is not None else ""))
     lines += ["", "## Trend checks", ""]
     lines += [ch.markdown() for ch in checks]
     lines += ["", "## Runs (speeds in d/τ_c, times in τ_c)", "",
