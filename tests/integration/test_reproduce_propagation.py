@@ -206,3 +206,46 @@ def test_fluctuation_statistics_on_tiny_runs(tiny):
                  "fluctuations.pdf", "fluctuations.md"):
         assert (root / "fl" / name).exists()
     assert {c["name"] for c in res["checks"]} == {"ld_over_tau", "eta_tail"}
+
+
+def test_resolution_check_counts_samples():
+    """Synthetic table: 2 speeds below and 2 above M' = 0.4 in one material, 4 samples each
+    with deviations +5, -5, +5, -5 % from their mean: s^2 = 16 * 0.05^2 / (16 - 4) =
+    0.003333, s = 5.77 %. SE of the difference = 5.77 % sqrt((1/2 + 1/2)/4) = 2.89 %, so a
+    12 % step is 4.2 sigma; 3 sigma needs 9 * 0.003333 * 1 / 0.12^2 = 2.08 -> 3 samples per
+    speed. A 3 % step: 1.0 sigma (FAIL), 9 * 0.003333 / 0.03^2 = 33.3 -> 34 samples."""
+    def table(step):
+        rows = []
+        for mp, base in ((0.1, 2.0), (0.2, 2.0), (0.6, 2.0 * (1 + step)), (0.9, 2.0 * (1 + step))):
+            for dev in (0.05, -0.05, 0.05, -0.05):
+                rows.append({"material": "hard", "v0": mp, "m_prime": mp,
+                             "vf_tc": base * (1 + dev), "vf_tc_err": 0.0})
+        return pd.DataFrame(rows)
+
+    ok = rp.check_resolution(table(0.12))[0]
+    assert ok.passed and "scatter 5.8 %" in ok.detail and "± 2.9 %" in ok.detail
+    assert "(4.2 σ)" in ok.detail and "3 samples per speed would" in ok.detail
+    weak = rp.check_resolution(table(0.03))[0]
+    assert not weak.passed and "(1.0 σ)" in weak.detail and "34 samples per speed" in weak.detail
+
+
+def test_preload_check():
+    t = pd.DataFrame({"run_id": ["a", "b"], "preload_ratio": [0.01, 0.05]})
+    assert rp.check_preload(t)[0].passed
+    t.loc[1, "preload_ratio"] = 0.3
+    c = rp.check_preload(t)[0]
+    assert not c.passed and "b" in c.detail
+
+
+def test_fluctuation_statements_on_synthetic_groups():
+    from granimpact.studies.propagation_fluct import fluctuation_statements
+
+    t = pd.DataFrame({"m_prime": [0.1, 0.8], "tau_d_over_t_c": [1.4, 5.0],
+                      "tail_rate": [1.0, 4.6], "L_d": [10.0, 3.0], "ld_over_tau": [2.0, 0.1],
+                      "v_intruder": [0.1, 0.2], "v_f": [3.0, 3.0], "tau_d": [1.4, 5.0]})
+    st = {c.name: c for c in fluctuation_statements(t)}
+    for name in ("tau_d", "eta_tail", "L_d", "ld_over_tau"):
+        assert not st[name].passed                      # the second group fails each
+        assert "holds in 1/2 groups (M′ 0.1–0.1)" in st[name].detail
+        assert "fails at M′ 0.8" in st[name].detail
+    assert all(c.passed for c in fluctuation_statements(t.iloc[:1]))

@@ -89,6 +89,7 @@ from .propagation_report import propagation_report, write_propagation_outputs
 from .registry import register
 from .propagation_checks import (CONST_CV, EXPONENT_TOL, GROWTH_SIGMAS, LOW_PRESTRESS,  # noqa: F401
                                  RHO_MIN, check_high_m_faster, check_low_m_constant,
+                                 check_preload, check_resolution,
                                  check_material_collapse, check_p_rises, check_tc_long,
                                  check_v0_exponent)
 from .fluctuations import (check_exponential_tail, check_ld_tau,  # noqa: F401

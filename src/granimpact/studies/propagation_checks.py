@@ -310,6 +310,46 @@ def check_preload(table: pd.DataFrame, bound: float = LOW_PRESTRESS) -> list[Che
                   + (f" (largest: {worst.get('run_id', '?')})" if worst is not None else ""))]
 
 
+def check_resolution(table: pd.DataFrame, sigmas: float = 3.0) -> list[Check]:
+    """Is the M' effect (v_f t_c/d above M' = 0.4 over below, inside a material) resolved at
+    ``sigmas`` standard errors, and how many samples (beds x drop positions) per material and
+    speed would resolve it?
+
+    s = pooled relative scatter of v_f t_c/d among the samples of one (material, v0); with m
+    samples per speed and n_lo / n_hi speeds below / above, the standard error of the relative
+    difference is s sqrt((1/n_lo + 1/n_hi)/m), so m_needed = sigmas^2 s^2 (1/n_lo + 1/n_hi)/D^2
+    for the measured relative difference D (informational)."""
+    t = _ok(table, "vf_tc", "m_prime")
+    parts, ok_all, n_mat = [], True, 0
+    for mat, g in t.groupby("material", sort=False):
+        dev = []
+        for _, gv in g.groupby("v0"):
+            r = gv["vf_tc"].to_numpy(float)
+            if r.size > 1:
+                dev.extend(r / r.mean() - 1.0)
+        m = float(g.groupby("v0").size().mean())
+        lo, hi = g[g["m_prime"] < M_SPLIT], g[g["m_prime"] >= M_SPLIT]
+        if not dev or not len(lo) or not len(hi):
+            parts.append(f"{mat}: needs repeated samples on both sides of M′ = {M_SPLIT:g}")
+            ok_all = False
+            continue
+        n_mat += 1
+        dof = len(dev) - g.groupby("v0").ngroups
+        s_rel = float(math.sqrt(np.sum(np.square(dev)) / max(dof, 1)))
+        n_lo, n_hi = lo["v0"].nunique(), hi["v0"].nunique()
+        d_rel = float(hi["vf_tc"].mean() / lo["vf_tc"].mean() - 1.0)
+        se = s_rel * math.sqrt((1 / n_lo + 1 / n_hi) / m)
+        need = sigmas**2 * s_rel**2 * (1 / n_lo + 1 / n_hi) / d_rel**2 if d_rel else math.inf
+        good = bool(abs(d_rel) > sigmas * se)
+        ok_all &= good
+        parts.append(f"{mat}: scatter {100 * s_rel:.1f} % per sample, {m:.0f} samples per speed, "
+                     f"D = {100 * d_rel:+.1f} % ± {100 * se:.1f} % ({abs(d_rel) / se:.1f} σ); "
+                     f"{math.ceil(need)} samples per speed would give {sigmas:g} σ")
+    return [Check("resolution", f"the M′ effect inside each material is resolved at "
+                  f"{sigmas:g} standard errors", bool(n_mat and ok_all),
+                  "; ".join(parts) or "no runs", informational=True)]
+
+
 def propagation_checks(table: pd.DataFrame, alpha: float = ALPHA,
                        preload_bound: bool = False) -> list[Check]:
     """All trend checks of the study on its run table; then, as informational checks named
@@ -321,6 +361,7 @@ def propagation_checks(table: pd.DataFrame, alpha: float = ALPHA,
     out += check_low_m_constant(table, alpha)
     out += check_material_collapse(table)
     out += check_high_m_faster(table)
+    out += check_resolution(table)
     out += check_p_rises(table, "P")
     if "P_bed" in table:
         out += check_p_rises(table, "P_bed")
