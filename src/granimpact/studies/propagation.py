@@ -317,13 +317,12 @@ def run_propagation(out: Path, quick: bool = False, seeds: int | None = None,
         so a second call only analyses).
     quick : the 'quick' size (1500 grains, 2 materials x 3 speeds) instead of 'full'
         (6000 grains, 3 materials x 5 speeds).
-    seeds : beds per material (bed seeds 0 .. seeds-1). None: 2 for 'quick' and 'full', 1 for
-        'tiny'.
-    positions : drop positions per bed (`drop_positions`). None: 3 for 'quick' and 'full',
-        1 for 'tiny'. Every bed and position gets every speed.
+    seeds : beds per material (bed seeds 0 .. seeds-1). None: 2 for 'full', 1 otherwise.
+    positions : drop positions per bed (`drop_positions`). None: 3 for 'full', 1 otherwise.
+        Every bed and position gets every speed.
     variants : keys of `VARIANTS` (the gravity of bed and impact); the first one's checks
-        decide ``all_passed``. None: ('low_preload',) for 'tiny', ('low_preload', 'gravity')
-        otherwise (the gravity-bound variant reuses the settled beds, so it costs only runs).
+        decide ``all_passed``. None: ('low_preload', 'gravity') for 'full' (the gravity-bound
+        variant reuses the settled beds, so it costs only runs), ('low_preload',) otherwise.
     threads : numba threads per worker (None: cores / workers).
     cache_dir : settled-bed cache (None: ``$GRANIMPACT_CACHE`` or ~/.cache/granimpact/beds).
     progress : a `SweepProgress`, or a function called as ``progress(done, total, label)``
@@ -339,10 +338,11 @@ def run_propagation(out: Path, quick: bool = False, seeds: int | None = None,
     """
     t_start = time.perf_counter()
     size = _size(size, quick)
-    seeds = (1 if size == "tiny" else 2) if seeds is None else int(seeds)
-    positions = (1 if size == "tiny" else 3) if positions is None else int(positions)
+    full = size == "full"
+    seeds = (2 if full else 1) if seeds is None else int(seeds)
+    positions = (3 if full else 1) if positions is None else int(positions)
     variants = tuple(variants) if variants is not None else (
-        ("low_preload",) if size == "tiny" else ("low_preload", "gravity"))
+        ("low_preload", "gravity") if full else ("low_preload",))
     out = Path(out)
     planned = [p for v in variants for p in plan(size, seeds, variant=v, positions=positions)]
     jobs = study_jobs(planned)
@@ -435,9 +435,10 @@ def run_propagation(out: Path, quick: bool = False, seeds: int | None = None,
     return summary
 
 
-def showcase(table: pd.DataFrame, targets=(0.1, 0.3, 0.6)) -> dict:
-    """Row index of the run nearest (in log M') to each target M' (the paper's Fig. vary-M:
-    M' ~ 0.1, 0.3, 0.6); runs without a front are skipped."""
+def showcase(table: pd.DataFrame, targets=(0.05, 0.3, 1.0)) -> dict:
+    """Row index of the run nearest (in log M') to each target M' (the paper's Fig. vary-M
+    shows M' ~ 0.1, 0.3, 0.6; the study's ends, 0.05 and 1, show the contrast between a
+    filamentary and a dense front more clearly); runs without a front are skipped."""
     t = _ok(table, "v_f", "m_prime")
     out = {}
     used = set()

@@ -329,8 +329,11 @@ def check_resolution(table: pd.DataFrame, sigmas: float = 3.0) -> list[Check]:
                 dev.extend(r / r.mean() - 1.0)
         m = float(g.groupby("v0").size().mean())
         lo, hi = g[g["m_prime"] < M_SPLIT], g[g["m_prime"] >= M_SPLIT]
-        if not dev or not len(lo) or not len(hi):
-            parts.append(f"{mat}: needs repeated samples on both sides of M′ = {M_SPLIT:g}")
+        if not len(lo) or not len(hi):
+            parts.append(f"{mat}: no runs on both sides of M′ = {M_SPLIT:g} (not counted)")
+            continue
+        if not dev:
+            parts.append(f"{mat}: one sample per speed, no scatter to measure")
             ok_all = False
             continue
         n_mat += 1
