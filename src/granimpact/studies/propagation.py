@@ -171,7 +171,7 @@ def plan(size: str = "quick", seeds: int = 1, materials: Sequence[str] | None = 
                     "run.snapshot_every": tc / SNAPSHOTS_PER_TC, "run.checkpoint_every": 1e9,
                     "run.record_every": 1, "intruder.x": float(x)})
                 rid = f"{mat}_s{seed}_v0={v0:g}"
-                if len(xs) > 1:
+                if x != 0.5:  # the centre keeps the plain id, so 1 and 3 positions share it
                     rid = f"{mat}_s{seed}_x{x:.3f}_v0={v0:g}"
                 if g_after != 1.0:
                     rid = f"g{g_after:g}_{rid}"
