@@ -249,3 +249,26 @@ def test_fluctuation_statements_on_synthetic_groups():
         assert "holds in 1/2 groups (M′ 0.1–0.1)" in st[name].detail
         assert "fails at M′ 0.8" in st[name].detail
     assert all(c.passed for c in fluctuation_statements(t.iloc[:1]))
+
+
+def test_plan_variants_and_positions():
+    assert rp.drop_positions(1) == [0.5]
+    assert rp.drop_positions(3) == pytest.approx([1 / 6, 0.5, 5 / 6])
+    with pytest.raises(InputError):
+        rp.drop_positions(0)
+    low = rp.plan("full", variant="low_preload", positions=3)
+    grav = rp.plan("full", variant="gravity", positions=3)
+    assert len(low) == len(grav) == 45
+    assert {p.config.bed.gravity_after for p in low} == {0.05}
+    assert {p.config.bed.gravity_after for p in grav} == {1.0}
+    # the impact runs at the lowered gravity; the contact (and tau_c) is unchanged
+    assert low[0].config.gravity == pytest.approx(0.05 * math.pi**2 / 8000)
+    assert sorted({p.config.intruder.x for p in low}) == pytest.approx([1 / 6, 0.5, 5 / 6])
+    # drop positions share the bed; the variants do not
+    assert len({p.bed_config.bed_key() for p in low}) == 3
+    assert not {p.bed_config.bed_key() for p in low} & {p.bed_config.bed_key() for p in grav}
+    # the centre position keeps the id of a one-position plan (resuming reuses its runs)
+    one = {p.run_id for p in rp.plan("full", variant="low_preload", positions=1)}
+    assert one <= {p.run_id for p in low}
+    with pytest.raises(InputError):
+        rp.plan("quick", variant="moon")
