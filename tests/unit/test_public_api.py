@@ -87,9 +87,9 @@ def test_every_study_is_in_the_one_registry():
 
 
 def test_an_option_a_study_cannot_use_is_refused(tmp_path):
-    # the propagation study repeats over bed seeds; drop positions do not apply to it
+    # the propagation study repeats over bed seeds or drop positions only
     with pytest.raises(gi.InputError, match="vary"):
-        gi.reproduce("propagation", tmp_path, vary="x")
+        gi.reproduce("propagation", tmp_path, vary="diagonal")
     with pytest.raises(gi.InputError, match="vary"):
         gi.reproduce("speeds", tmp_path, vary="diagonal")
     assert not any(tmp_path.iterdir())  # refused before anything ran or was written

@@ -77,7 +77,10 @@ class FluctuationTable:
             a.set_xlabel("M′ = v0 t_c/d")
             a.set_ylabel(yl)
         axs[0].legend(frameon=False, fontsize=7)
+        axs[2].set_yscale("log")
         axs[3].set_xscale("log")
+        axs[3].set_xticks(list(WINDOWS), [f"{w:g}" for w in WINDOWS])
+        axs[3].minorticks_off()
         axs[3].set_xlabel("Savitzky-Golay window of F_slow [t_c]")
         axs[3].set_ylabel("τ_d / t_c")
         return fig
