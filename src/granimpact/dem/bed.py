@@ -233,8 +233,7 @@ def prepare_bed(cfg: ImpactConfig, cache_dir: str | Path | None = None, threads:
     state.vel[:] = 0.0  # the bed starts at rest; residual motion is reported in the stats
     state.omega[:] = 0.0
     state.time = 0.0
-    sim = Simulation(state, cfg.contact, dt=cfg.run.dt, gravity=cfg.gravity, skin=cfg.run.skin,
-                     threads=threads or cfg.run.threads)
+    sim = Simulation(state, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin, threads=threads or cfg.run.threads)
     stats = bed_statistics(state, sim.contacts(), cfg.bed.wall_diameter)
     stats.update(log)
     bed = Bed(state, cfg.bed, cfg.contact, stats, key)
