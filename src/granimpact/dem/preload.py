@@ -5,18 +5,19 @@ Settling a bed at a small gravity is slow (the settling speed is about g / drag)
 settled at the default gravity g0 = pi^2/(2 k_n) and then relaxed to ``scale * g0``: gravity
 is ramped down linearly over ``ramp_time`` with the settling drag on (the contacts unload
 quasi-statically), then the bed is quenched with a stronger drag until its kinetic energy is
-below the settling criterion (checked by `is_at_rest` and recorded as ``at_rest``). The
-residual motion is a slow creep of the unloaded packing (speeds ~1e-4 d/tau_c for soft
-alpha = 1.4 contacts with kinetic friction only), far below the speeds of an impact. Contact forces from the weight fall by ``scale``; the packing keeps its geometry up to
-the elastic expansion of the contacts (overlaps shrink by scale^(1/alpha)).
+below the settling criterion and the bottom wall carries its weight (checked by `is_at_rest`,
+recorded as ``at_rest``). Contact forces from the weight fall by ``scale``; the packing keeps
+its geometry up to the elastic expansion of the contacts (overlaps shrink by
+scale^(1/alpha)). Soft alpha = 1.4 beds (k ~ 8) are still expanding at ~1e-4 d/tau_c when
+the quench ends (the drag holds the expansion back): far slower than an impact, but not at
+rest by the criterion.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import math
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -73,9 +74,10 @@ def relax_to_gravity(state: State, bed: BedConfig, contact: ContactConfig, dt: f
                      skin: float = 0.3, threads: int | None = 0) -> dict:
     """Lower gravity on the settled ``state`` to ``bed.gravity_after`` x the default, ramped
     over ``bed.gravity_ramp`` tau_c with drag ``bed.settle_drag``, then quench with drag
-    `QUENCH_DRAG` until at rest (at most `MAX_QUENCH` tau_c). Changes ``state`` in place; returns a log (DEM units): the kinetic energy per
-    grain at the end and its bound, ``load_ratio`` (mean contact-force sum of a grain after,
-    over scale times before) and ``at_rest`` (both criteria met)."""
+    `QUENCH_DRAG` until at rest (at most `MAX_QUENCH` tau_c). Changes ``state`` in place;
+    returns a log (DEM units): the kinetic energy per grain at the end (``ke_quenched``) and
+    the quench's bound, ``wall_load_ratio`` (`wall_load_ratio`), ``load_ratio`` (mean
+    contact-force sum of a grain after, over scale times before) and ``at_rest``."""
     scale = float(bed.gravity_after)
     g0 = contact.gravity
     t_start = state.time
@@ -124,8 +126,8 @@ def relax_to_gravity(state: State, bed: BedConfig, contact: ContactConfig, dt: f
 
 def relaxed_bed(cfg: ImpactConfig, settled: Bed, threads: int | None = 0) -> Bed:
     """The bed of ``cfg`` (with ``bed.gravity_after`` < 1) made from ``settled``, the same bed
-    settled at the default gravity: a copy relaxed by `relax_to_gravity`, at rest, with its
-    statistics and the relaxation log in ``stats``."""
+    settled at the default gravity: a copy relaxed by `relax_to_gravity`, velocities zeroed,
+    with its statistics and the relaxation log (``at_rest`` among them) in ``stats``."""
     from .bed import Bed, bed_statistics
 
     state = settled.state.copy()
