@@ -22,6 +22,11 @@ from .units import K_LINEAR, gravity_dem
 from ._util.provenance import ENGINE_VERSION
 
 
+#: revision of the gravity relaxation of beds with bed.gravity_after < 1 (part of their cache
+#: key, so that a changed relaxation never reuses old beds)
+PRELOAD_REVISION = 2
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
 
@@ -236,8 +241,11 @@ class ImpactConfig(_Strict):
         contact = self.contact.model_dump(exclude={"intruder"})
         # the gravity fields enter only when used, so that default beds keep their keys
         plain = {"gravity_after", "gravity_ramp"} if self.bed.gravity_after == 1.0 else None
-        return config_hash({"bed": self.bed.model_dump(exclude=plain), "contact": contact,
-                            "dt": self.run.dt, "skin": self.run.skin, "engine": ENGINE_VERSION})
+        key = {"bed": self.bed.model_dump(exclude=plain), "contact": contact,
+               "dt": self.run.dt, "skin": self.run.skin, "engine": ENGINE_VERSION}
+        if plain is None:  # relaxed beds: the revision of the relaxation (dem.preload)
+            key["preload"] = PRELOAD_REVISION
+        return config_hash(key)
 
     @property
     def gravity(self) -> float:

@@ -4,13 +4,11 @@ mostly by itself and not by the bed's weight.
 Settling a bed at a small gravity is slow (the settling speed is about g / drag), so a bed is
 settled at the default gravity g0 = pi^2/(2 k_n) and then relaxed to ``scale * g0``: gravity
 is ramped down linearly over ``ramp_time`` with the settling drag on (the contacts unload
-quasi-statically), then the bed is quenched with a stronger drag until its kinetic energy is
-below the settling criterion and the bottom wall carries its weight (checked by `is_at_rest`,
-recorded as ``at_rest``). Contact forces from the weight fall by ``scale``; the packing keeps
-its geometry up to the elastic expansion of the contacts (overlaps shrink by
-scale^(1/alpha)). Soft alpha = 1.4 beds (k ~ 8) are still expanding at ~1e-4 d/tau_c when
-the quench ends (the drag holds the expansion back): far slower than an impact, but not at
-rest by the criterion.
+quasi-statically), then the bed is quenched with a drag near critical damping of its slowest
+mode until its kinetic energy is below the settling criterion and the bottom wall carries its
+weight (checked by `is_at_rest`, recorded as ``at_rest``). Contact forces from the weight
+fall by ``scale``; the packing keeps its geometry up to the elastic expansion of the contacts
+(overlaps shrink by scale^(1/alpha)); soft deep beds take the longest (~800 tau_c).
 """
 
 from __future__ import annotations
@@ -29,14 +27,16 @@ from .state import State
 if TYPE_CHECKING:
     from .bed import Bed
 
-#: drag rate of the quench after the ramp, 1/tau_c: removes what the unloading released; the
-#: static balance does not depend on it
-QUENCH_DRAG = 0.15
+#: drag rate of the quench after the ramp, 1/tau_c: removes what the unloading released (the
+#: static balance does not depend on it). 0.05 is about critical for the slowest mode of a
+#: 60 d deep soft bed at 0.05 g (period ~250 tau_c): with 0.15 that bed was still 3x
+#: overloaded after 300 tau_c, with 0.02 it rang (0.79 of its weight on the wall)
+QUENCH_DRAG = 0.05
 #: at rest also needs the bottom wall to carry the bed's weight to within this fraction
 #: (statics of a bed at rest: periodic sides, a distant top wall)
 LOAD_TOL = 0.03
-#: longest quench, tau_c
-MAX_QUENCH = 300.0
+#: longest quench, tau_c (the soft 60 d bed needs ~800)
+MAX_QUENCH = 800.0
 
 
 def gravity_schedule(t: float, g0: float, scale: float, ramp_time: float) -> float:
@@ -97,11 +97,10 @@ def relax_to_gravity(state: State, bed: BedConfig, contact: ContactConfig, dt: f
         sim.run(k)
         done += k
     sim.gravity = g0 * scale
-    # quench until the kinetic energy per grain is below bed.settle_ke * scale (the settling
-    # criterion in units of the lowered weight m g d) and the bottom wall carries the weight,
-    # or MAX_QUENCH has passed; at rest is judged by `is_at_rest`
+    # quench until the kinetic energy per grain is below bed.settle_ke and the bottom wall
+    # carries the weight to LOAD_TOL/2, or MAX_QUENCH has passed; at rest: `is_at_rest`
     g = g0 * scale
-    ke_rest = bed.settle_ke * scale
+    ke_rest = bed.settle_ke
     sim.drag = QUENCH_DRAG
     nhold = int(round(MAX_QUENCH / dt))
     ke = math.inf
