@@ -238,6 +238,13 @@ def prepare_bed(cfg: ImpactConfig, cache_dir: str | Path | None = None, threads:
                 return bed
         except (OSError, ValueError, KeyError, InputError):
             pass  # unreadable cache entry: prepare again and overwrite it
+    if cfg.bed.gravity_after != 1.0:  # preload control: the bed settled at g, relaxed to less
+        from .preload import relaxed_bed
+        bed = relaxed_bed(cfg, prepare_bed(cfg.model_copy(update={"bed": cfg.bed.model_copy(
+            update={"gravity_after": 1.0})}), cache_dir, threads, progress, use_cache), threads)
+        if use_cache:
+            bed.save(path)
+        return bed
     state = initial_state(cfg.bed)
     history: dict = {}
     log = settle(state, cfg.bed, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin,

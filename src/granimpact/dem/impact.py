@@ -259,8 +259,10 @@ def _simulation(cfg: ImpactConfig, state: State, threads: int | None,
                 history: dict | None = None) -> Simulation:
     rc = cfg.run
     threads = rc.threads if threads is None else threads
-    return Simulation(state, cfg.contact, dt=rc.dt, skin=rc.skin, skin_big=max(1.0, rc.skin),
-                      rebuild_every=rc.rebuild_every, threads=threads, history=history)
+    # gravity: the default times bed.gravity_after (the intruder's weight scaled with the bed's)
+    return Simulation(state, cfg.contact, dt=rc.dt, gravity=cfg.gravity, skin=rc.skin,
+                      skin_big=max(1.0, rc.skin), rebuild_every=rc.rebuild_every,
+                      threads=threads, history=history)
 
 
 def _compose(cfg: ImpactConfig, sim: Simulation, context: dict, out, e0: float | None = None) -> _Session:
@@ -467,7 +469,8 @@ def _summary(series, sim, wall, cfg, ctx, tc, m_i, surface) -> dict:
         "wall_s": wall, "particle_steps_per_s": n * sim.steps / wall if wall > 0 else math.nan,
         "threads": sim.threads, "t_contact": tc, "surface_local": surface,
         "surface_height": ctx["surface_height"], "intruder_mass": m_i,
-        "gravity": sim.gravity, "v0": cfg.intruder.v0, "x0": cfg.intruder.x * sim.state.width,
+        "gravity": sim.gravity, "gravity_scale": cfg.bed.gravity_after, "v0": cfg.intruder.v0,
+        "x0": cfg.intruder.x * sim.state.width,
         "neighbor_builds": sim.clist.builds, "bed_key": ctx["bed_key"], "status": "ok",
         "contacted": not math.isnan(tc), "shape": cfg.intruder.shape,
         "theta_final": float(series["theta"][-1]),

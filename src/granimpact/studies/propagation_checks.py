@@ -59,6 +59,16 @@ SNAPSHOTS_PER_TC = 3
 #: are <= g/drag = 0.025 d/tau_c, where t_c >= 0.5 tau_c for the hardest material).
 BED_DT = 0.02
 
+#: Study variants by the gravity of bed and impact, as a fraction of g = pi^2/(2 k_n):
+#: 'low_preload' (the paper's regime: the static contact forces well below the collision
+#: force F_c; 0.05 keeps static/F_c < 0.06 for every run of the full study) and 'gravity'
+#: (the default gravity, where the soft material's slow impacts meet contacts preloaded by
+#: about F_c).
+VARIANTS = {"low_preload": 0.05, "gravity": 1.0}
+#: Time over which gravity is lowered after settling, tau_c (a few wave transit times of the
+#: bed, so that the contacts unload quasi-statically).
+GRAVITY_RAMP = 100.0
+
 SIZES = {
     "tiny": {"width": 30.0, "height": 16.0, "n": 480, "materials": ("soft",),
              "speeds": (0.3, 1.0), "r_fit_max": 9.0},
@@ -288,19 +298,78 @@ def check_material_collapse(table: pd.DataFrame) -> list[Check]:
                   "; ".join(parts) + f"; spread {100 * spread:.1f} %", informational=True)]
 
 
-def propagation_checks(table: pd.DataFrame, alpha: float = ALPHA) -> list[Check]:
+def check_preload(table: pd.DataFrame, bound: float = LOW_PRESTRESS) -> list[Check]:
+    """The paper's regime: every run's preload ratio (mean static force sum of a grain over
+    F_c) below ``bound``."""
+    pre = table["preload_ratio"].astype(float) if "preload_ratio" in table else \
+        table["static_over_F_c"].astype(float)
+    worst = table.loc[pre.idxmax()] if len(pre) else None
+    return [Check("preload", f"every run has preload ratio static/F_c < {bound:g} (contacts "
+                  "loaded by the impact, not by gravity)", bool(len(pre) and pre.max() < bound),
+                  f"{len(pre)} runs, static/F_c {pre.min():.3g} – {pre.max():.3g}"
+                  + (f" (largest: {worst.get('run_id', '?')})" if worst is not None else ""))]
+
+
+def check_resolution(table: pd.DataFrame, sigmas: float = 3.0) -> list[Check]:
+    """Is the M' effect (v_f t_c/d above M' = 0.4 over below, inside a material) resolved at
+    ``sigmas`` standard errors, and how many samples (beds x drop positions) per material and
+    speed would resolve it?
+
+    s = pooled relative scatter of v_f t_c/d among the samples of one (material, v0); with m
+    samples per speed and n_lo / n_hi speeds below / above, the standard error of the relative
+    difference is s sqrt((1/n_lo + 1/n_hi)/m), so m_needed = sigmas^2 s^2 (1/n_lo + 1/n_hi)/D^2
+    for the measured relative difference D (informational)."""
+    t = _ok(table, "vf_tc", "m_prime")
+    parts, ok_all, n_mat = [], True, 0
+    for mat, g in t.groupby("material", sort=False):
+        dev = []
+        for _, gv in g.groupby("v0"):
+            r = gv["vf_tc"].to_numpy(float)
+            if r.size > 1:
+                dev.extend(r / r.mean() - 1.0)
+        m = float(g.groupby("v0").size().mean())
+        lo, hi = g[g["m_prime"] < M_SPLIT], g[g["m_prime"] >= M_SPLIT]
+        if not len(lo) or not len(hi):
+            parts.append(f"{mat}: no runs on both sides of M′ = {M_SPLIT:g} (not counted)")
+            continue
+        if not dev:
+            parts.append(f"{mat}: one sample per speed, no scatter to measure")
+            ok_all = False
+            continue
+        n_mat += 1
+        dof = len(dev) - g.groupby("v0").ngroups
+        s_rel = float(math.sqrt(np.sum(np.square(dev)) / max(dof, 1)))
+        n_lo, n_hi = lo["v0"].nunique(), hi["v0"].nunique()
+        d_rel = float(hi["vf_tc"].mean() / lo["vf_tc"].mean() - 1.0)
+        se = s_rel * math.sqrt((1 / n_lo + 1 / n_hi) / m)
+        need = sigmas**2 * s_rel**2 * (1 / n_lo + 1 / n_hi) / d_rel**2 if d_rel else math.inf
+        good = bool(abs(d_rel) > sigmas * se)
+        ok_all &= good
+        parts.append(f"{mat}: scatter {100 * s_rel:.1f} % per sample, {m:.0f} samples per speed, "
+                     f"D = {100 * d_rel:+.1f} % ± {100 * se:.1f} % ({abs(d_rel) / se:.1f} σ); "
+                     f"{math.ceil(need)} samples per speed would give {sigmas:g} σ")
+    return [Check("resolution", f"the M′ effect inside each material is resolved at "
+                  f"{sigmas:g} standard errors", bool(n_mat and ok_all),
+                  "; ".join(parts) or "no runs", informational=True)]
+
+
+def propagation_checks(table: pd.DataFrame, alpha: float = ALPHA,
+                       preload_bound: bool = False) -> list[Check]:
     """All trend checks of the study on its run table; then, as informational checks named
     ``*@low_prestress``, the same on the runs with static/F_c < `LOW_PRESTRESS` (where gravity
-    hardly precompresses the contacts, as in the paper's fast impacts)."""
-    out = check_v0_exponent(table, alpha)
+    hardly precompresses the contacts, as in the paper's fast impacts). ``preload_bound``:
+    also require every run below that bound (`check_preload`; the low-preload variant)."""
+    out = check_preload(table) if preload_bound else []
+    out += check_v0_exponent(table, alpha)
     out += check_low_m_constant(table, alpha)
     out += check_material_collapse(table)
     out += check_high_m_faster(table)
+    out += check_resolution(table)
     out += check_p_rises(table, "P")
     if "P_bed" in table:
         out += check_p_rises(table, "P_bed")
     out += check_tc_long(table)
-    if "static_over_F_c" in table:
+    if "static_over_F_c" in table and not preload_bound:
         sub = table[table["static_over_F_c"].astype(float) < LOW_PRESTRESS]
         extra = (check_v0_exponent(sub, alpha) + check_low_m_constant(sub, alpha)[:1]
                  + check_high_m_faster(sub, within=False) + check_p_rises(sub, "P"))
