@@ -11,27 +11,53 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
+import sys
 import tomllib
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Annotated, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, StrictBool, field_validator,
+                      model_validator)
 
 from .errors import InputError
 from .units import K_LINEAR, gravity_dem
 from ._util.provenance import ENGINE_VERSION
 
 
+def _integer(v):
+    """Integers only: a bool, a float (even 3.0) or a string is refused, not coerced."""
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+        raise ValueError(f"must be an integer, got {type(v).__name__} {v!r}")
+    return int(v)
+
+
+def _number(v):
+    """Real numbers only: a bool or a string is refused, not coerced (finiteness is checked by
+    ``allow_inf_nan=False``)."""
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise ValueError(f"must be a number, got {type(v).__name__} {v!r}")
+    return float(v)
+
+
+#: Field types of every config: no bool for an int or a number, no float for an int, no
+#: string for either; numbers must be finite (the models set ``allow_inf_nan=False``).
+Int = Annotated[int, BeforeValidator(_integer)]
+Float = Annotated[float, BeforeValidator(_number)]
+Bool = StrictBool
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False,
+                              allow_inf_nan=False)
 
 
 class PairParams(_Strict):
     """Contact parameters of one pair of body kinds."""
 
-    e: float = Field(0.5, gt=0.0, le=1.0, description="coefficient of restitution, in (0, 1]")
-    mu: float = Field(0.5, ge=0.0, description="Coulomb friction coefficient, >= 0")
-    kt_ratio: float = Field(
+    e: Float = Field(0.5, gt=0.0, le=1.0, description="coefficient of restitution, in (0, 1]")
+    mu: Float = Field(0.5, ge=0.0, description="Coulomb friction coefficient, >= 0")
+    kt_ratio: Float = Field(
         0.0, ge=0.0, le=10.0,
         description="tangential spring stiffness k_t / k_n: 0.8 = model 1 (static friction), "
         "0 = model 2 (kinetic friction only)",
@@ -41,15 +67,15 @@ class PairParams(_Strict):
 class ContactConfig(_Strict):
     """The contact law shared by all pairs, and the parameters of each pair kind."""
 
-    alpha: float = Field(
+    alpha: Float = Field(
         1.0, ge=1.0, le=3.0,
         description="normal force exponent: F = k x^alpha (1 linear, 1.4 photoelastic, 1.5 Hertz)",
     )
-    k_n: float = Field(
+    k_n: Float = Field(
         4000.0, gt=0.0,
         description="dimensionless stiffness k = k_n m g / d; sets gravity g = pi^2/(2 k_n) in DEM units",
     )
-    stiffness: float = Field(
+    stiffness: Float = Field(
         K_LINEAR, gt=0.0,
         description="normal stiffness k in m d^(1-alpha) / tau_c^2; pi^2/2 makes the linear "
         "contact of two mean grains last exactly tau_c",
@@ -78,7 +104,7 @@ class ContactConfig(_Strict):
         "eta_t v_t)/k_t (the trial force with the spring would equal the capped force, LAMMPS), "
         "'elastic' xi = -F_c t / k_t",
     )
-    clamp_damping: bool = Field(
+    clamp_damping: Bool = Field(
         False,
         description="clamp the normal force at 0 (no attractive dashpot near separation) in the "
         "force and in the Coulomb cap mu max(F_n, 0); false = mu |F_n| with the attractive tail "
@@ -115,32 +141,32 @@ class ContactConfig(_Strict):
 class BedConfig(_Strict):
     """Geometry and preparation of the grain bed (lengths in d)."""
 
-    n: int = Field(6000, gt=0, le=2_000_000, description="number of grains, > 0")
-    width: float = Field(100.0, gt=2.0, description="periodic box width L, in d")
-    height: float = Field(60.0, gt=1.0, description="height W of the region the grains are placed in, in d")
-    polydispersity: float = Field(
+    n: Int = Field(6000, gt=0, le=2_000_000, description="number of grains, > 0")
+    width: Float = Field(100.0, gt=2.0, description="periodic box width L, in d")
+    height: Float = Field(60.0, gt=1.0, description="height W of the region the grains are placed in, in d")
+    polydispersity: Float = Field(
         0.2, ge=0.0, lt=1.0, description="r: diameters uniform in d(1 +- r), in [0, 1)"
     )
-    seed: int = Field(0, ge=0, description="random seed of the grain placement and sizes")
-    wall_diameter: float = Field(1.0, gt=0.0, le=5.0, description="diameter of the wall particles, in d")
-    top_gap: float = Field(
+    seed: Int = Field(0, ge=0, description="random seed of the grain placement and sizes")
+    wall_diameter: Float = Field(1.0, gt=0.0, le=5.0, description="diameter of the wall particles, in d")
+    top_gap: Float = Field(
         40.0, ge=5.0, description="distance from the placement region to the top wall, in d"
     )
-    settle_ke: float = Field(
+    settle_ke: Float = Field(
         1e-8, gt=0.0, description="settled when the kinetic energy per grain is below this, in m d^2/tau_c^2"
     )
-    settle_drag: float = Field(
+    settle_drag: Float = Field(
         0.05, ge=0.0, description="temporary global drag rate while settling, in 1/tau_c"
     )
-    settle_mu: Optional[float] = Field(
+    settle_mu: Optional[Float] = Field(
         0.0, ge=0.0,
         description="friction coefficient of all contacts during the drag phase (0 packs both "
         "friction models to the paper's 0.85-0.86); None = the material's own mu",
     )
-    relax_time: float = Field(
+    relax_time: Float = Field(
         100.0, ge=0.0, description="relaxation without drag after settling, in tau_c"
     )
-    max_settle_time: float = Field(
+    max_settle_time: Float = Field(
         20000.0, gt=0.0, description="give up settling after this time, in tau_c"
     )
 
@@ -158,13 +184,13 @@ class BedConfig(_Strict):
 class IntruderConfig(_Strict):
     """The disk intruder (lengths in d, masses in m, speeds in d/tau_c)."""
 
-    diameter: float = Field(10.0, gt=0.0, description="intruder diameter D_i, in d")
-    mass: Optional[float] = Field(
+    diameter: Float = Field(10.0, gt=0.0, description="intruder diameter D_i, in d")
+    mass: Optional[Float] = Field(
         None, gt=0.0, description="intruder mass in m; None = the grains' areal density, (D_i/d)^2"
     )
-    x: float = Field(0.5, ge=0.0, le=1.0, description="drop position as a fraction of the box width L, in [0, 1]")
-    v0: float = Field(0.7, ge=0.0, le=20.0, description="launch speed downward, in d/tau_c, in [0, 20]")
-    gap: float = Field(0.05, ge=0.0, le=10.0, description="initial gap between intruder and surface, in d")
+    x: Float = Field(0.5, ge=0.0, le=1.0, description="drop position as a fraction of the box width L, in [0, 1]")
+    v0: Float = Field(0.7, ge=0.0, le=20.0, description="launch speed downward, in d/tau_c, in [0, 20]")
+    gap: Float = Field(0.05, ge=0.0, le=10.0, description="initial gap between intruder and surface, in d")
 
     @property
     def mass_value(self) -> float:
@@ -174,26 +200,26 @@ class IntruderConfig(_Strict):
 class RunConfig(_Strict):
     """Integration, output and stopping (times in tau_c)."""
 
-    dt: float = Field(0.02, gt=0.0, description="time step in tau_c; at most 0.1 (tau_c/10)")
-    t_max: float = Field(400.0, gt=0.0, description="stop this long after first contact, in tau_c")
-    t_contact_max: float = Field(
+    dt: Float = Field(0.02, gt=0.0, description="time step in tau_c; at most 0.1 (tau_c/10)")
+    t_max: Float = Field(400.0, gt=0.0, description="stop this long after first contact, in tau_c")
+    t_contact_max: Float = Field(
         2000.0, gt=0.0, description="give up if no contact by this time after launch, in tau_c"
     )
-    stop_at_rest: bool = Field(False, description="stop once the intruder has been at rest for rest_time")
-    rest_speed: float = Field(1e-3, gt=0.0, description="intruder speed below which it is at rest, in d/tau_c")
-    rest_time: float = Field(50.0, gt=0.0, description="time at rest before stopping, in tau_c")
-    record_every: int = Field(1, ge=1, description="record the intruder time series every k steps")
-    snapshot_every: float = Field(
+    stop_at_rest: Bool = Field(False, description="stop once the intruder has been at rest for rest_time")
+    rest_speed: Float = Field(1e-3, gt=0.0, description="intruder speed below which it is at rest, in d/tau_c")
+    rest_time: Float = Field(50.0, gt=0.0, description="time at rest before stopping, in tau_c")
+    record_every: Int = Field(1, ge=1, description="record the intruder time series every k steps")
+    snapshot_every: Float = Field(
         20.0, gt=0.0, description="time between snapshots of all grains and contacts, in tau_c"
     )
-    checkpoint_every: float = Field(
+    checkpoint_every: Float = Field(
         50.0, gt=0.0, description="time between checkpoints kept for blow-up recovery, in tau_c"
     )
-    skin: float = Field(0.3, gt=0.0, le=2.0, description="neighbour-list skin, in d")
-    rebuild_every: int = Field(
+    skin: Float = Field(0.3, gt=0.0, le=2.0, description="neighbour-list skin, in d")
+    rebuild_every: Int = Field(
         0, ge=0, description="rebuild the neighbour list every k steps; 0 = when any particle moved skin/2"
     )
-    threads: int = Field(0, ge=0, description="numba threads; 0 = all cores")
+    threads: Int = Field(0, ge=0, description="numba threads; 0 = all cores")
 
     @field_validator("dt")
     @classmethod
@@ -201,6 +227,17 @@ class RunConfig(_Strict):
         if v > 0.1:
             raise ValueError(f"{v} tau_c is above the stability limit tau_c/10 = 0.1 (allowed: 0 < dt <= 0.1)")
         return v
+
+    @model_validator(mode="after")
+    def _intervals(self):
+        # an interval below one step would fire on every step (a snapshot every step fills the
+        # disk); stop and rest times shorter than a step cannot be resolved
+        for name in ("snapshot_every", "checkpoint_every", "rest_time"):
+            v = getattr(self, name)
+            if v < self.dt:
+                raise ValueError(f"run.{name} = {v:g} tau_c is shorter than one time step "
+                                 f"run.dt = {self.dt:g} tau_c (allowed: >= run.dt)")
+        return self
 
 
 class ImpactConfig(_Strict):
@@ -217,6 +254,16 @@ class ImpactConfig(_Strict):
             raise ValueError(
                 f"intruder.diameter = {self.intruder.diameter} d must be smaller than the box "
                 f"width bed.width = {self.bed.width} d"
+            )
+        # the launched intruder sits `gap` above the surface, itself at most bed.height (the
+        # top of the placement region); it must clear the top wall's particles
+        room = self.bed.top_gap - 0.5 * self.bed.wall_diameter
+        need = self.intruder.diameter + self.intruder.gap
+        if need >= room:
+            raise ValueError(
+                f"intruder.diameter + intruder.gap = {need:g} d does not fit below the top wall: "
+                f"bed.top_gap - bed.wall_diameter/2 = {room:g} d (raise bed.top_gap or lower "
+                f"intruder.diameter)"
             )
         return self
 
@@ -248,14 +295,30 @@ def load_toml(path: str | Path) -> ImpactConfig:
 
 
 def read_toml(path: str | Path, what: str = "file") -> dict:
-    """Parse a TOML file; a missing or malformed file raises InputError naming it."""
+    """Parse a TOML file; a missing, unreadable (directory, binary, not UTF-8) or malformed
+    file raises InputError naming it. An empty file is allowed (all defaults) with a note on
+    stderr, since it is more often a mistake than a choice."""
     path = Path(path)
     try:
-        return tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise InputError(f"{what} not found: {path}") from None
+    except IsADirectoryError:
+        raise InputError(f"{what} {path} is a directory, not a TOML file") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{what} {path} is not UTF-8 text (a binary file?): {exc.reason} "
+                         f"at byte {exc.start}") from None
+    except OSError as exc:
+        raise InputError(f"{what} {path} cannot be read: {exc.strerror or exc}") from None
+    if "\x00" in text:
+        raise InputError(f"{what} {path} is a binary file, not TOML")
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
+    if not data:
+        print(f"note: {what} {path} is empty: every value is the default", file=sys.stderr)
+    return data
 
 
 def describe_validation(exc) -> str:

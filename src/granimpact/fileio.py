@@ -4,8 +4,38 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
+import socket
 import tempfile
 from pathlib import Path
+
+_OWNER = re.compile(r"\.(?P<host>[A-Za-z0-9_]+)-p(?P<pid>\d+)-[^./]*\.[^./]+$")
+
+
+def _host() -> str:
+    return re.sub(r"[^A-Za-z0-9]", "_", socket.gethostname()) or "host"
+
+
+def temp_owner(path: str | Path) -> tuple[str, int] | None:
+    """(host, pid) of the process that made the `atomic_path` temporary ``path``; None for a
+    name without an owner."""
+    m = _OWNER.search(Path(path).name)
+    return (m["host"], int(m["pid"])) if m else None
+
+
+def owner_alive(owner: tuple[str, int]) -> bool | None:
+    """Whether the owner process of a temporary still runs: True/False on this host, None on
+    another host (unknown)."""
+    host, pid = owner
+    if host != _host():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 @contextlib.contextmanager
@@ -17,7 +47,10 @@ def atomic_path(target: str | Path, suffix: str = ".tmp"):
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+    # the owner (host and pid) in the name lets a cleanup tell a live writer's file from a
+    # killed one's (`temp_owner`)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{_host()}-p{os.getpid()}-",
+                               suffix=suffix, dir=target.parent)
     os.close(fd)
     tmp = Path(tmp)
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions

@@ -140,13 +140,20 @@ def test_rerun_gives_identical_physics(first_run, second_run):
 
 
 # -- blow-ups -------------------------------------------------------------------------------
+@pytest.fixture
+def no_setup_check(monkeypatch):
+    """The blow-up configs below are refused by the set-up check (`dem.checks`) before they
+    start; these tests are about what happens when a run does blow up, so it is skipped."""
+    monkeypatch.setattr("granimpact.dem.checks.check_setup", lambda cfg, intruder=True: None)
+
+
 def blowup_config(**run):
     # the intruder moves 2 d per step (v0 = 20, dt = 0.1): it lands deep inside the grains
     return config(intruder=dict(v0=20.0, mass=1000.0, gap=float(run.pop("gap", 0.05))),
                   run=dict(dt=0.1, **run))
 
 
-def test_blowup_raises_and_writes_no_run_file(cache, tmp_path):
+def test_blowup_raises_and_writes_no_run_file(cache, tmp_path, no_setup_check):
     cfg = blowup_config()
     bed = prepare_bed(config(), cache_dir=cache)  # the settled bed, run at dt = 0.1
     with pytest.raises(SimulationBlowup, match="overlap"):
@@ -155,7 +162,7 @@ def test_blowup_raises_and_writes_no_run_file(cache, tmp_path):
     assert {p.name for p in tmp_path.iterdir()} <= {"r.checkpoint.h5"}
 
 
-def test_blowup_after_a_checkpoint_keeps_it(cache, tmp_path):
+def test_blowup_after_a_checkpoint_keeps_it(cache, tmp_path, no_setup_check):
     # 10 d of free flight (5 steps) with a checkpoint every step, then the blow-up
     cfg = blowup_config(gap=10.0, checkpoint_every=0.1)
     bed = prepare_bed(config(), cache_dir=cache)

@@ -153,14 +153,15 @@ def test_resume_skips_finished_and_never_trusts_partial(tmp_path, cache, client)
 
 
 def test_failing_run_is_recorded_and_others_finish(tmp_path, cache, client):
-    # a 10^4 m intruder at 20 d/tau_c overlaps grains by > half a diameter: SimulationBlowup
+    # a 10^4 m intruder at 20 d/tau_c would overlap grains by many diameters: the run's
+    # set-up check refuses it (InputError) before it starts
     spec = tiny_spec(cache, runs=[{"name": "good"},
                                   {"name": "blowup", "intruder.mass": 1e4, "intruder.v0": 20.0},
                                   {"name": "good2", "intruder.v0": 0.4}])
     out = run_sweep(spec, tmp_path / "sw", client=client)
     res = out.results.set_index("name")
     assert res.loc["blowup", "status"] == "error"
-    assert "SimulationBlowup" in res.loc["blowup", "error"]
+    assert "InputError" in res.loc["blowup", "error"] and "too soft" in res.loc["blowup", "error"]
     assert res.loc["good", "status"] == "ok" and res.loc["good2", "status"] == "ok"
     assert out.counts == {**out.counts, "ok": 2, "error": 1, "failed": 1}
     assert not (tmp_path / "sw" / "runs" / f"{res.loc['blowup', 'run_id']}.h5").exists()

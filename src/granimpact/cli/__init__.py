@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import sys
+import traceback
 
 import typer
+from pydantic import ValidationError
 
 from ..errors import InputError, SimulationBlowup
 
@@ -36,33 +38,47 @@ def _print_version(value: bool) -> None:
         raise typer.Exit()
 
 
+#: Options of the root command, read by `main` (``verbose``: how many -v were given).
+STATE = {"verbose": 0}
+
+
 @app.callback()
 def _root(version: bool = typer.Option(False, "--version", callback=_print_version,
-                                       is_eager=True, help="print the package version and exit")):
-    pass
+                                       is_eager=True, help="print the package version and exit"),
+          verbose: int = typer.Option(0, "--verbose", "-v", count=True,
+                                      help="more detail; on an error, print its traceback")):
+    STATE["verbose"] = verbose
 
 
 def main() -> None:
-    """Console-script entry point: maps bad input to exit 2 and blow-ups to exit 3."""
-    from pydantic import ValidationError
-
+    """Console-script entry point and the one error handler of every command: bad input
+    (InputError, a config ValidationError, a file or folder that cannot be read or written)
+    exits 2, a simulation failure (SimulationBlowup) exits 3, each with one line on stderr
+    naming the field, flag or path; any other error exits 1 with one line. ``-v`` adds the
+    traceback."""
     try:
         app()
     except (InputError, ValidationError) as exc:
-        print(f"error: {_describe(exc)}", file=sys.stderr)
-        sys.exit(2)
+        _fail(2, _describe(exc))
     except SimulationBlowup as exc:
-        print(f"error: simulation blew up: {exc}", file=sys.stderr)
-        sys.exit(3)
+        _fail(3, f"simulation blew up: {exc}")
+    except OSError as exc:  # a path the user gave: read-only, missing, a file for a folder
+        where = f": {exc.filename}" if exc.filename else ""
+        _fail(2, f"{exc.strerror or exc}{where}")
+    except Exception as exc:  # a bug: still one line unless -v
+        _fail(1, f"internal error: {type(exc).__name__}: {exc} (run with -v for the traceback)")
+
+
+def _fail(code: int, message: str) -> None:
+    if STATE["verbose"]:
+        traceback.print_exc()
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(code)
 
 
 def _describe(exc) -> str:
-    from pydantic import ValidationError
-
     if isinstance(exc, ValidationError):
-        parts = []
-        for err in exc.errors():
-            loc = ".".join(str(p) for p in err["loc"]) or "config"
-            parts.append(f"{loc}: {err['msg']}")
-        return "; ".join(parts)
+        from ..config import describe_validation
+
+        return describe_validation(exc)
     return str(exc)

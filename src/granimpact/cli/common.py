@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 from rich.console import Console
 
 from .._util.jsonable import jsonable
+from ..errors import InputError
 
 #: Progress bars and human-readable output go to stderr so that ``--json`` keeps stdout clean.
 console = Console(stderr=True)
@@ -70,3 +73,42 @@ class RichSweepProgress:
             return
         style = {"warning": "[yellow]", "error": "[red]"}.get(level, "")
         self._bar.console.print(style + text)
+
+
+def writable_dir(path, flag: str) -> Path:
+    """``path`` as a folder that exists (made if missing) and can be written, else an
+    InputError naming ``flag``; checked before any work starts."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".write-probe-{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"{flag} {path}: not a writable folder ({exc.strerror or exc})") from None
+    return path
+
+
+def file_stem(name: str, flag: str = "--name") -> str:
+    """A file name without folder parts (so that it stays inside the output folder)."""
+    if (not name or name in (".", "..") or "/" in name or "\\" in name or "\0" in name
+            or name.startswith(".")):
+        raise InputError(f"{flag} {name!r}: must be a plain file name without '/' or '\\', "
+                         f"not starting with '.'")
+    return name
+
+
+def finite(value: float, flag: str, lo: float | None = None, lo_open: bool = True,
+           hi: float | None = None, hi_open: bool = True) -> float:
+    """``value`` if finite and inside the range, else an InputError naming ``flag``."""
+    ok = math.isfinite(value)
+    if ok and lo is not None:
+        ok = value > lo if lo_open else value >= lo
+    if ok and hi is not None:
+        ok = value < hi if hi_open else value <= hi
+    if not ok:
+        lo_s = "" if lo is None else f"{'>' if lo_open else '>='} {lo:g}"
+        hi_s = "" if hi is None else f"{'<' if hi_open else '<='} {hi:g}"
+        rng = " and ".join(x for x in (lo_s, hi_s) if x)
+        raise InputError(f"{flag} = {value}: must be finite{' and ' + rng if rng else ''}")
+    return value

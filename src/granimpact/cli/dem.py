@@ -8,7 +8,7 @@ from typing import Optional
 
 import typer
 
-from .common import JSON_HELP, console, emit
+from .common import JSON_HELP, console, emit, file_stem, finite, writable_dir
 
 Opt = typer.Option
 
@@ -53,10 +53,9 @@ def _bed(cfg, cache, threads, quiet=False):
     from ..dem.bed import prepare_bed
     from ..io.bedfile import bed_path, default_cache_dir
 
-    cache = cache or default_cache_dir()
+    cache = writable_dir(cache or default_cache_dir(), "--cache")
     path = bed_path(cache, cfg.bed_key())
-    cached = path.exists()
-    with _progress("settling bed" if not cached else "loading bed", not quiet) as prog:
+    with _progress("bed", not quiet) as prog:
         task = prog.add_task("bed", total=1.0)
 
         def cb(t, ke):
@@ -67,7 +66,7 @@ def _bed(cfg, cache, threads, quiet=False):
 
         bed = prepare_bed(cfg, cache_dir=cache, threads=threads, progress=cb)
         prog.update(task, completed=1.0)
-    return bed, path, cached
+    return bed, path, bed.cached  # true only when the entry was valid and used
 
 
 def register(app: typer.Typer) -> None:
@@ -135,8 +134,13 @@ def register(app: typer.Typer) -> None:
                            record_every=record_every, snapshot_every=snapshot_every,
                            stop_at_rest=stop_at_rest, n=n, width=width, height=height,
                            seed=seed, threads=threads)
+        stem = file_stem(name) if name is not None else None
+        from ..dem.checks import check_setup
+
+        check_setup(cfg)  # before the bed is settled
+        out = writable_dir(out, "--out")
         bed, _, _ = _bed(cfg, cache, cfg.run.threads, quiet=as_json)
-        path = Path(out) / f"{name or 'impact-' + config_hash(cfg.model_dump())}.h5"
+        path = Path(out) / f"{stem or 'impact-' + config_hash(cfg.model_dump())}.h5"
         with _progress("impact", not as_json) as prog:
             task = prog.add_task("impact", total=1.0)
             res = run_impact(cfg, out=path, bed=bed, progress=lambda f: prog.update(task, completed=f))
@@ -177,6 +181,10 @@ def register(app: typer.Typer) -> None:
 
         if pair not in ("grain", "wall", "intruder", "all"):
             raise InputError(f"--pair must be grain, wall, intruder or all, got {pair!r}")
+        finite(v, "--v", lo=0.0)
+        finite(angle, "--angle", lo=-math.pi / 2, hi=math.pi / 2)
+        finite(diameter, "--diameter", lo=0.0)
+        finite(dt, "--dt", lo=0.0, hi=0.1, hi_open=False)
         cfg = build_config(config, model=model, alpha=alpha, damping=damping)
         if pair == "all":
             if e is not None or mu is not None:
@@ -243,8 +251,8 @@ def register(app: typer.Typer) -> None:
         if quick:
             flags.update(n=1500, width=50.0, height=30.0, t_max=150.0)
         cfg = build_config(None, **flags)
+        out = writable_dir(out, "--out")
         bed, _, _ = _bed(cfg, cache, cfg.run.threads, quiet=as_json)
-        out = Path(out)
         path = out / "impact.h5"
         with _progress("impact", not as_json) as prog:
             task = prog.add_task("impact", total=1.0)

@@ -33,6 +33,7 @@ class Bed:
     contact: ContactConfig
     stats: dict = field(default_factory=dict)
     key: str = ""
+    cached: bool = False  #: True when `prepare_bed` took it from the cache (not rebuilt)
 
     @property
     def surface_height(self) -> float:
@@ -213,13 +214,15 @@ def bed_statistics(state: State, contacts: dict, wall_diameter: float = 1.0,
 def prepare_bed(cfg: ImpactConfig, cache_dir: str | Path | None = None, threads: int | None = 0, progress=None,
                 use_cache: bool = True) -> Bed:
     """The settled bed for ``cfg`` (bed, contact, dt, skin), from the cache when present."""
+    from .checks import check_setup
+
+    check_setup(cfg, intruder=False)  # before placement and settling
     key = cfg.bed_key()
     path = bed_path(cache_dir, key)
-    if use_cache and path.exists():
-        try:
-            return Bed.load(path)
-        except (OSError, ValueError, KeyError, InputError):
-            pass  # unreadable cache entry: prepare again and overwrite it
+    if use_cache:
+        bed = _cached_bed(path, cfg, key)
+        if bed is not None:
+            return bed
     state = initial_state(cfg.bed)
     log = settle(state, cfg.bed, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin,
                  threads=threads or cfg.run.threads, progress=progress)
@@ -231,5 +234,48 @@ def prepare_bed(cfg: ImpactConfig, cache_dir: str | Path | None = None, threads:
     stats.update(log)
     bed = Bed(state, cfg.bed, cfg.contact, stats, key)
     if use_cache:
-        bed.save(path)
+        try:
+            bed.save(path)  # atomic: a reader sees the old entry or the new one, never half
+        except OSError as exc:
+            raise InputError(f"bed cache {path.parent} is not writable: "
+                             f"{exc.strerror or exc}") from None
+    return bed
+
+
+def _cached_bed(path: Path, cfg: ImpactConfig, key: str) -> Bed | None:
+    """The cache entry at ``path`` if it is the bed of ``cfg`` (`io.bedfile.validate_bed`);
+    None when it is missing or fails validation (it is then rebuilt and replaced). A
+    directory or other non-file in its place is moved aside to ``<path>.invalid``."""
+    import warnings
+
+    from ..io.bedfile import validate_bed
+
+    if not path.exists() and not path.is_symlink():
+        return None
+    if not path.is_file():
+        aside = path.with_name(path.name + ".invalid")
+        try:
+            if aside.is_dir() and not aside.is_symlink():
+                import shutil
+
+                shutil.rmtree(aside)
+            else:
+                aside.unlink(missing_ok=True)
+            os.replace(path, aside)
+        except OSError as exc:
+            raise InputError(f"bed cache entry {path} is not a file and cannot be moved aside: "
+                             f"{exc.strerror or exc}; remove it") from None
+        warnings.warn(f"bed cache entry {path} was not a file: moved to {aside}, rebuilding",
+                      RuntimeWarning, stacklevel=3)
+        return None
+    try:
+        d = read_bed(path)
+        walls = len(wall_rows(cfg.bed)[0])
+        validate_bed(d, key, cfg.bed.model_dump(), cfg.contact.model_dump(), cfg.bed.n, walls)
+        bed = Bed.load(path)
+    except (InputError, OSError, ValueError, KeyError, TypeError) as exc:
+        warnings.warn(f"bed cache entry {path} rejected ({exc}); rebuilding", RuntimeWarning,
+                      stacklevel=3)
+        return None
+    bed.cached = True
     return bed

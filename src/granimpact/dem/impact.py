@@ -11,10 +11,10 @@ import numpy as np
 import pandas as pd
 
 from ..config import ImpactConfig
-from ..errors import SimulationBlowup
+from ..errors import InputError, SimulationBlowup
 from ..units import UnitSystem
 from .bed import Bed, prepare_bed
-from ..kinds import GRAIN, INTRUDER
+from ..kinds import GRAIN, INTRUDER, WALL
 from ..io.runfile import SERIES_COLUMNS, RunWriter
 from .simulation import Simulation
 from .writers import (CheckpointWriter, ImpactRecorder, Periodic, SnapshotWriter, StopAfterContact,
@@ -93,6 +93,9 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
     (SimulationBlowup) the run file is not written and the last good checkpoint is kept in
     ``<out>.checkpoint.h5``.
     """
+    from .checks import check_setup
+
+    check_setup(cfg)  # before the bed is prepared: a run that cannot work fails at once
     threads = cfg.run.threads if threads is None else threads
     if bed is None:
         bed = prepare_bed(cfg, cache_dir=cache_dir, threads=threads)
@@ -103,6 +106,14 @@ def run_impact(cfg: ImpactConfig, out: str | Path | None = None, bed: Bed | None
     x0 = (ic.x * L) % L
     R = 0.5 * ic.diameter
     yc, surface = place_intruder(state, x0, R, ic.gap)
+    walls = state.kind == WALL
+    if walls.any():
+        y_top = float(np.max(state.pos[walls, 1] - state.radius[walls]))
+        if yc + R >= y_top:
+            raise InputError(
+                f"the intruder (intruder.diameter = {ic.diameter:g} d, intruder.gap = "
+                f"{ic.gap:g} d) launched above the bed surface at {surface:.1f} d reaches the "
+                f"top wall at {y_top:.1f} d: raise bed.top_gap or lower intruder.diameter")
     m_i = ic.mass_value
     idx = state.append(pos=(x0, yc), vel=(0.0, -ic.v0), omega=0.0, radius=R, mass=m_i,
                        kind=INTRUDER)

@@ -49,11 +49,60 @@ def write_bed(path: str | Path, arrays: dict, width: float, bed_config: dict, co
 
 
 def read_bed(path: str | Path) -> dict:
-    """The contents of a bed file: arrays, width, bed_config, contact_config, stats, key."""
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != BED_FORMAT:
-            raise InputError(f"{path} is not a granimpact bed file")
-        return {"arrays": {k: f[k][()] for k in BED_ARRAYS}, "width": float(f.attrs["width"]),
-                "bed_config": json.loads(f.attrs["bed_config"]),
-                "contact_config": json.loads(f.attrs["contact_config"]),
-                "stats": json.loads(f.attrs["stats"]), "key": str(f.attrs["key"])}
+    """The contents of a bed file: arrays, width, bed_config, contact_config, stats, key.
+
+    InputError when the file is not a readable bed file of this format version."""
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != BED_FORMAT:
+                raise InputError(f"{path} is not a granimpact bed file")
+            version = int(f.attrs.get("version", -1))
+            if version != BED_VERSION:
+                raise InputError(f"{path}: bed file format version {version}, this version of "
+                                 f"granimpact reads version {BED_VERSION}")
+            return {"arrays": {k: f[k][()] for k in BED_ARRAYS}, "width": float(f.attrs["width"]),
+                    "bed_config": json.loads(f.attrs["bed_config"]),
+                    "contact_config": json.loads(f.attrs["contact_config"]),
+                    "stats": json.loads(f.attrs["stats"]), "key": str(f.attrs["key"]),
+                    "version": version}
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError) as exc:  # truncated, garbled, missing parts
+        raise InputError(f"{path}: unreadable bed file: {type(exc).__name__}: {exc}") from None
+
+
+def validate_bed(contents: dict, key: str, bed_config: dict, contact_config: dict,
+                 n_grains: int, n_walls: int) -> None:
+    """InputError unless the `read_bed` ``contents`` are the bed of cache key ``key``: the same
+    key, the same stored configs, a body count of ``n_grains`` + ``n_walls``, every array of
+    that length with its shape, finite values, positive radii and masses."""
+    problems = []
+    if contents.get("key") != key:
+        problems.append(f"key {contents.get('key')!r} instead of {key!r}")
+    if contents.get("bed_config") != bed_config:
+        problems.append("its stored bed config differs from the requested one")
+    stored = dict(contents.get("contact_config") or {})
+    stored.pop("intruder", None)  # the grain-intruder pair is not part of the bed
+    if stored != {k: v for k, v in contact_config.items() if k != "intruder"}:
+        problems.append("its stored contact config differs from the requested one")
+    width = contents.get("width")
+    if not (isinstance(width, float) and np.isfinite(width) and width == bed_config.get("width")):
+        problems.append(f"box width {width!r} instead of {bed_config.get('width')!r}")
+    n = n_grains + n_walls
+    shapes = {"pos": (n, 2), "vel": (n, 2), "omega": (n,), "radius": (n,), "mass": (n,),
+              "kind": (n,)}
+    arrays = contents.get("arrays", {})
+    for name, shape in shapes.items():
+        a = np.asarray(arrays.get(name))
+        if a.shape != shape:
+            problems.append(f"{name} has shape {a.shape}, expected {shape}")
+        elif not (a.dtype.kind in "fiu" and np.all(np.isfinite(a))):
+            problems.append(f"{name} holds non-finite values")
+    if not problems:
+        if not (np.all(arrays["radius"] > 0) and np.all(arrays["mass"] > 0)):
+            problems.append("non-positive radii or masses")
+        kinds = np.asarray(arrays["kind"])
+        if int(np.count_nonzero(kinds == 0)) != n_grains:
+            problems.append(f"{int(np.count_nonzero(kinds == 0))} grains instead of {n_grains}")
+    if problems:
+        raise InputError("not the requested bed: " + "; ".join(problems))

@@ -105,11 +105,21 @@ class RunWriter:
         self.f.attrs["timing"] = json.dumps(timing or {}, sort_keys=True)
         self.f.attrs["created"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         self.f.close()
+        # Commit order: the run file's rename comes last and marks the run complete. Both
+        # files are whole under temporary names first; an older run file of the same name
+        # goes before the new CSV takes its name, so a kill at any point leaves either the
+        # old pair, or no run file (the run counts as not done), or the new pair.
+        try:
+            if csv:
+                frame = pd.DataFrame({k: series[k] for k in SERIES_COLUMNS})
+                with atomic_path(self.path.with_suffix(".csv")) as tmp:
+                    frame.to_csv(tmp, index=False, float_format="%.10g")
+                    if self.path.exists():
+                        self.path.unlink()
+        except BaseException as exc:
+            self._ctx.__exit__(type(exc), exc, None)  # drops the run file's temporary
+            raise
         self._ctx.__exit__(None, None, None)
-        if csv:
-            frame = pd.DataFrame({k: series[k] for k in SERIES_COLUMNS})
-            with atomic_path(self.path.with_suffix(".csv")) as tmp:
-                frame.to_csv(tmp, index=False, float_format="%.10g")
         return self.path
 
     def abort(self, exc) -> None:
@@ -152,20 +162,29 @@ class Run:
             f = h5py.File(self.path, "r")
         except (OSError, FileNotFoundError) as exc:
             raise InputError(f"cannot open run file {self.path}: {exc}") from None
-        with f:
-            if f.attrs.get("format") != RUN_FORMAT:
-                raise InputError(f"{self.path} is not a granimpact run file")
-            self.config = json.loads(f.attrs["config"])
-            self.units = json.loads(f.attrs["units"])
-            self.summary = json.loads(f.attrs["summary"])
-            self.summary.update(json.loads(f.attrs.get("timing", "{}")))
-            self.box = json.loads(f.attrs["box"])
-            self.series = pd.DataFrame({k: f["series"][k][()] for k in SERIES_COLUMNS})
-            self.radius = f["bodies/radius"][()]
-            self.mass = f["bodies/mass"][()]
-            self.kind = f["bodies/kind"][()]
-            self.snapshot_times = np.array([f["snapshots"][k].attrs["t"] for k in f["snapshots"]])
-            self._snap_names = list(f["snapshots"])
+        try:
+            with f:
+                self._read(f)
+        except InputError:
+            raise
+        except (OSError, KeyError, ValueError, TypeError) as exc:  # truncated, garbled, foreign
+            raise InputError(f"{self.path}: damaged or incomplete run file: "
+                             f"{type(exc).__name__}: {exc}") from None
+
+    def _read(self, f) -> None:
+        if f.attrs.get("format") != RUN_FORMAT:
+            raise InputError(f"{self.path} is not a granimpact run file")
+        self.config = json.loads(f.attrs["config"])
+        self.units = json.loads(f.attrs["units"])
+        self.summary = json.loads(f.attrs["summary"])
+        self.summary.update(json.loads(f.attrs.get("timing", "{}")))
+        self.box = json.loads(f.attrs["box"])
+        self.series = pd.DataFrame({k: f["series"][k][()] for k in SERIES_COLUMNS})
+        self.radius = f["bodies/radius"][()]
+        self.mass = f["bodies/mass"][()]
+        self.kind = f["bodies/kind"][()]
+        self.snapshot_times = np.array([f["snapshots"][k].attrs["t"] for k in f["snapshots"]])
+        self._snap_names = list(f["snapshots"])
 
     @property
     def intruder_mass(self) -> float:
@@ -188,6 +207,17 @@ class Run:
         return len(self._snap_names)
 
     def snapshot(self, k: int) -> Snapshot:
+        """Snapshot ``k``; InputError naming it when its data cannot be read (a damaged
+        chunk)."""
+        try:
+            return self._snapshot(k)
+        except InputError:
+            raise
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            raise InputError(f"{self.path}: snapshot {k} is damaged: "
+                             f"{type(exc).__name__}: {exc}") from None
+
+    def _snapshot(self, k: int) -> Snapshot:
         with h5py.File(self.path, "r") as f:
             g = f["snapshots"][self._snap_names[k]]
             c = g["contacts"]

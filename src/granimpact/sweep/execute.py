@@ -22,7 +22,7 @@ from ..errors import InputError
 from ..fileio import atomic_path, write_text_atomic
 from ..io.bedfile import default_cache_dir
 from .spec import Job, STATUSES, SweepSpec
-from .store import _clean_temporaries, _write_plan, run_state, write_results
+from .store import _clean_temporaries, _write_plan, run_state, sweep_lock, write_results
 from .tasks import _bed_task, _run_task
 
 
@@ -140,16 +140,43 @@ def run_sweep(spec: SweepSpec, out: str | Path | None = None, *, scheduler: str 
     t_start = time.perf_counter()
     throttle = (scheduler is None) if throttle is None else throttle
     out = Path(out) if out is not None else Path("sweeps") / spec.name
+    ncores = default_workers()
+    workers = _positive("workers", workers if workers is not None else spec.workers, ncores)
+    threads = _positive("threads", threads if threads is not None else spec.threads,
+                        max(1, ncores // workers))
+    retries = spec.retries if retries is None else retries
+    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        raise InputError(f"retries must be an integer >= 0, got {retries!r}")
     runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    cache = Path(cache_dir or spec.cache_dir or default_cache_dir())
+    for what, folder in (("sweep folder (--out)", runs_dir), ("bed cache (--cache-dir)", cache)):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            probe = folder / f".write-probe-{os.getpid()}"
+            probe.touch()
+            probe.unlink()
+        except OSError as exc:
+            raise InputError(f"{what} {folder} is not a writable folder: "
+                             f"{exc.strerror or exc}") from None
+    cache = cache.resolve()
+    with sweep_lock(out):
+        return _run_locked(spec, out, runs_dir, cache, scheduler, client, workers, threads,
+                           retries, retry_failed, progress, throttle, on_result, t_start)
+
+
+def _positive(name: str, value, default: int) -> int:
+    """A worker or thread count: None gives ``default``; otherwise an integer >= 1."""
+    if value is None:
+        return default
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise InputError(f"{name} must be an integer >= 1, got {value!r}")
+    return value
+
+
+def _run_locked(spec, out, runs_dir, cache, scheduler, client, workers, threads, retries,
+                retry_failed, progress, throttle, on_result, t_start) -> SweepOutcome:
     _write_plan(spec, out)
     _clean_temporaries(runs_dir)
-    cache = Path(cache_dir or spec.cache_dir or default_cache_dir()).resolve()
-    cache.mkdir(parents=True, exist_ok=True)
-    ncores = default_workers()
-    workers = workers or spec.workers or ncores
-    threads = threads or spec.threads or max(1, ncores // workers)
-    retries = spec.retries if retries is None else retries
 
     states = {j.run_id: run_state(runs_dir, j.run_id)[0] for j in spec.jobs}
     todo = [j for j in spec.jobs

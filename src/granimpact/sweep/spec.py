@@ -170,6 +170,9 @@ def parse_spec(source, base_dir=None) -> SweepSpec:
         raise InputError(f"{where}unknown [sweep] keys {sorted(bad)}; allowed: {sorted(_SWEEP_KEYS)}")
     cfg_data: dict = {}
     if "base" in opts:
+        if not isinstance(opts["base"], str) or not opts["base"].strip():
+            raise InputError(f"{where}sweep.base must be the path of a config file, got "
+                             f"{opts['base']!r}")
         bpath = Path(opts["base"])
         bpath = bpath if bpath.is_absolute() else base_dir / bpath
         cfg_data = read_toml(bpath, f"{where}base config")
@@ -188,16 +191,29 @@ def parse_spec(source, base_dir=None) -> SweepSpec:
         jobs = build_jobs(base, grid, runs)
     except InputError as exc:
         raise InputError(f"{where}{exc}") from None
-    retries = int(opts.get("retries", 2))
-    if retries < 0:
-        raise InputError(f"{where}sweep.retries must be >= 0, got {retries}")
+    retries = _count(opts, "retries", 2, 0, where)
+    threads = _count(opts, "threads", None, 1, where)
+    workers = _count(opts, "workers", None, 1, where)
+    for key in ("name", "cache_dir", "description"):
+        if key in opts and not isinstance(opts[key], str):
+            raise InputError(f"{where}sweep.{key} must be a string, got {opts[key]!r}")
     cache = opts.get("cache_dir")
     if cache is not None:
         cache = Path(cache) if Path(cache).is_absolute() else base_dir / cache
     name = opts.get("name") or (path.stem if path else "sweep")
     return SweepSpec(name=_safe(str(name)), base=base, jobs=jobs, retries=retries, cache_dir=cache,
-                     threads=opts.get("threads"), workers=opts.get("workers"),
+                     threads=threads, workers=workers,
                      description=str(opts.get("description", "")), source=path)
+
+
+def _count(opts: dict, key: str, default, lo: int, where: str):
+    """[sweep] option ``key`` as an integer >= ``lo`` (a bool, float or string is refused)."""
+    v = opts.get(key, default)
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+        raise InputError(f"{where}sweep.{key} must be an integer >= {lo}, got {v!r}")
+    return v
 
 
 def _merge(a: dict, b: dict) -> dict:

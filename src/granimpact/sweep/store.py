@@ -59,16 +59,70 @@ def run_state(runs_dir: Path, run_id: str) -> tuple[str, dict]:
     return "pending", {"status": "pending"}
 
 
-def _clean_temporaries(runs_dir: Path, older_than_s: float = 300.0) -> int:
-    """Remove temporary files of interrupted runs, unless touched in the last
-    ``older_than_s`` seconds (a run of an earlier driver may still be writing on a worker)."""
+def _clean_temporaries(runs_dir: Path, older_than_s: float = 3600.0) -> int:
+    """Remove temporary files of killed writers; returns how many.
+
+    A temporary names its owner (host and pid, `fileio.temp_owner`). One made on this host
+    goes when its process is gone, at once. One from another host (a remote worker), or
+    without an owner, goes only when untouched for ``older_than_s`` seconds and no process
+    holds a lock on it (HDF5 locks the files it writes), so a slow live writer keeps it."""
+    import fcntl
+
+    from ..fileio import owner_alive, temp_owner
+
     n, now = 0, time.time()
     for p in runs_dir.glob(".*.tmp"):
         with contextlib.suppress(OSError):
-            if now - p.stat().st_mtime > older_than_s:
-                p.unlink()
-                n += 1
+            owner = temp_owner(p)
+            alive = owner_alive(owner) if owner else None
+            if alive:
+                continue
+            if alive is None:
+                if now - p.stat().st_mtime <= older_than_s:
+                    continue
+                fd = os.open(p, os.O_RDONLY)
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError:
+                    continue  # a writer holds it
+                finally:
+                    os.close(fd)
+            p.unlink()
+            n += 1
     return n
+
+
+LOCK_NAME = ".sweep.lock"
+
+
+@contextlib.contextmanager
+def sweep_lock(out: Path):
+    """Hold the lock file ``out/.sweep.lock`` for as long as one driver runs the sweep; a
+    second driver on the same folder gets an InputError naming the holder. The lock is an
+    advisory ``flock``: the system drops it when its process ends, even on ``kill -9``."""
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_NAME
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = ""
+        with contextlib.suppress(OSError):
+            holder = os.pread(fd, 200, 0).decode(errors="replace").strip()
+        os.close(fd)
+        raise InputError(f"sweep folder {out} is in use by another driver ({holder or 'unknown'}; "
+                         f"lock file {path}): wait for it to finish, or use another --out") from None
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()} since "
+                      f"{time.strftime('%Y-%m-%dT%H:%M:%S')}\n".encode(), 0)
+        yield path
+    finally:
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, 0)
+        os.close(fd)  # releases the lock; the file stays (removing it would race a waiter)
 
 
 def effective_params(cfg: ImpactConfig) -> dict:
