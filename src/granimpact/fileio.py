@@ -72,3 +72,37 @@ def _umask() -> int:
 def write_text_atomic(target: str | Path, text: str) -> None:
     with atomic_path(target) as tmp:
         tmp.write_text(text)
+
+
+def remove_stale_temporaries(folder: str | Path, pattern: str = ".*.tmp",
+                             older_than_s: float = 3600.0) -> int:
+    """Remove the `atomic_path` temporaries in ``folder`` (matching ``pattern``) whose
+    writer was killed; returns how many.
+
+    One made on this host goes when its process is gone, at once. One from another host (a
+    remote worker), or without an owner in its name, goes only when untouched for
+    ``older_than_s`` seconds and no process holds a lock on it (HDF5 locks the files it
+    writes), so a slow live writer keeps its file."""
+    import fcntl
+    import time
+
+    n, now = 0, time.time()
+    for p in Path(folder).glob(pattern):
+        with contextlib.suppress(OSError):
+            owner = temp_owner(p)
+            alive = owner_alive(owner) if owner else None
+            if alive:
+                continue
+            if alive is None:
+                if now - p.stat().st_mtime <= older_than_s:
+                    continue
+                fd = os.open(p, os.O_RDONLY)
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except OSError:
+                    continue  # a writer holds it
+                finally:
+                    os.close(fd)
+            p.unlink()
+            n += 1
+    return n

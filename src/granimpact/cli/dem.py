@@ -22,6 +22,10 @@ def build_config(config: Optional[Path] = None, **flags):
 
     cfg = load_toml(config) if config else ImpactConfig()
     model = flags.pop("model", None)
+    if model is not None and model not in (1, 2):
+        from ..errors import InputError
+
+        raise InputError(f"--model must be 1 (static friction) or 2 (kinetic only), got {model}")
     if model is not None:
         cfg = cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
         cfg = ImpactConfig.model_validate(cfg.model_dump())

@@ -273,7 +273,7 @@ def _cached_bed(path: Path, cfg: ImpactConfig, key: str) -> Bed | None:
         walls = len(wall_rows(cfg.bed)[0])
         validate_bed(d, key, cfg.bed.model_dump(), cfg.contact.model_dump(), cfg.bed.n, walls)
         bed = Bed.load(path)
-    except (InputError, OSError, ValueError, KeyError, TypeError) as exc:
+    except (InputError, OSError, ValueError, KeyError, TypeError, RuntimeError) as exc:
         warnings.warn(f"bed cache entry {path} rejected ({exc}); rebuilding", RuntimeWarning,
                       stacklevel=3)
         return None

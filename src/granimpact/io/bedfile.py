@@ -67,7 +67,7 @@ def read_bed(path: str | Path) -> dict:
                     "version": version}
     except InputError:
         raise
-    except (OSError, KeyError, ValueError, TypeError) as exc:  # truncated, garbled, missing parts
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:  # truncated, garbled, missing parts
         raise InputError(f"{path}: unreadable bed file: {type(exc).__name__}: {exc}") from None
 
 

@@ -26,13 +26,19 @@ def write_checkpoint(path: Path, arrays: dict, config_json: str) -> None:
 
 
 def read_checkpoint(path: Path) -> tuple[dict, str]:
-    """The arrays and scalars of a checkpoint file, and its config (JSON)."""
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != CHECKPOINT_FORMAT:
-            from ..errors import InputError
+    """The arrays and scalars of a checkpoint file, and its config (JSON); InputError when
+    it is not a readable checkpoint file."""
+    from ..errors import InputError
 
-            raise InputError(f"{path} is not a granimpact checkpoint file")
-        g = f["checkpoint"]
-        out = {k: g[k][()] for k in g}
-        out.update({k: g.attrs[k] for k in g.attrs})
-        return out, str(f.attrs["config"])
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != CHECKPOINT_FORMAT:
+                raise InputError(f"{path} is not a granimpact checkpoint file")
+            g = f["checkpoint"]
+            out = {k: g[k][()] for k in g}
+            out.update({k: g.attrs[k] for k in g.attrs})
+            return out, str(f.attrs["config"])
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise InputError(f"{path}: damaged checkpoint file: {type(exc).__name__}: {exc}") from None

@@ -29,7 +29,7 @@ import pandas as pd
 from ..kinds import INTRUDER
 from ..units import unit_labels
 from ..errors import InputError
-from ..fileio import atomic_path
+from ..fileio import atomic_path, remove_stale_temporaries
 from .._util.provenance import provenance
 
 RUN_FORMAT = "granimpact-run"
@@ -58,6 +58,8 @@ class RunWriter:
 
     def __init__(self, path, config: dict, units: dict, radius, mass, kind, box: dict):
         self.path = Path(path)
+        if self.path.parent.is_dir():  # temporaries of this run left by a killed writer
+            remove_stale_temporaries(self.path.parent, f".{self.path.stem}.*.tmp")
         self._ctx = atomic_path(self.path)
         self._tmp = self._ctx.__enter__()
         self.f = h5py.File(self._tmp, "w", track_order=True)
@@ -167,7 +169,7 @@ class Run:
                 self._read(f)
         except InputError:
             raise
-        except (OSError, KeyError, ValueError, TypeError) as exc:  # truncated, garbled, foreign
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:  # truncated, garbled, foreign
             raise InputError(f"{self.path}: damaged or incomplete run file: "
                              f"{type(exc).__name__}: {exc}") from None
 
@@ -213,7 +215,7 @@ class Run:
             return self._snapshot(k)
         except InputError:
             raise
-        except (OSError, KeyError, ValueError, TypeError) as exc:
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
             raise InputError(f"{self.path}: snapshot {k} is damaged: "
                              f"{type(exc).__name__}: {exc}") from None
 

@@ -60,36 +60,11 @@ def run_state(runs_dir: Path, run_id: str) -> tuple[str, dict]:
 
 
 def _clean_temporaries(runs_dir: Path, older_than_s: float = 3600.0) -> int:
-    """Remove temporary files of killed writers; returns how many.
+    """Remove the temporary files of killed writers in ``runs_dir``
+    (`fileio.remove_stale_temporaries`); returns how many."""
+    from ..fileio import remove_stale_temporaries
 
-    A temporary names its owner (host and pid, `fileio.temp_owner`). One made on this host
-    goes when its process is gone, at once. One from another host (a remote worker), or
-    without an owner, goes only when untouched for ``older_than_s`` seconds and no process
-    holds a lock on it (HDF5 locks the files it writes), so a slow live writer keeps it."""
-    import fcntl
-
-    from ..fileio import owner_alive, temp_owner
-
-    n, now = 0, time.time()
-    for p in runs_dir.glob(".*.tmp"):
-        with contextlib.suppress(OSError):
-            owner = temp_owner(p)
-            alive = owner_alive(owner) if owner else None
-            if alive:
-                continue
-            if alive is None:
-                if now - p.stat().st_mtime <= older_than_s:
-                    continue
-                fd = os.open(p, os.O_RDONLY)
-                try:
-                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                except OSError:
-                    continue  # a writer holds it
-                finally:
-                    os.close(fd)
-            p.unlink()
-            n += 1
-    return n
+    return remove_stale_temporaries(runs_dir, older_than_s=older_than_s)
 
 
 LOCK_NAME = ".sweep.lock"
