@@ -20,7 +20,8 @@ def cli(capsys, monkeypatch):
 
     def run(*args):
         monkeypatch.setattr(sys, "argv", ["granimpact", *map(str, args)])
-        cli_mod.STATE["verbose"] = 0
+        if hasattr(cli_mod, "STATE"):
+            cli_mod.STATE["verbose"] = 0
         code = 0
         try:
             cli_mod.main()

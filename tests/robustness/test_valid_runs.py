@@ -26,14 +26,22 @@ def valid_config(draw):
     dt = 0.02
     pair = lambda: {"e": draw(st.floats(0.3, 1.0)), "mu": draw(st.floats(0.0, 1.0)),  # noqa: E731
                     "kt_ratio": draw(st.sampled_from([0.0, 0.8]) | st.floats(0.0, 1.0))}
+    alpha = draw(st.sampled_from([1.0, 1.4, 1.5, 2.0]) | st.floats(1.0, 2.0))
+    diameter = draw(st.floats(2.0, 4.0))
+    # speeds up to a head-on overlap of 0.35 d between the intruder and one grain: faster
+    # impacts pass the engine's overlap limit (0.5 d) on shallow elastic beds, a simulation
+    # failure by design (SimulationBlowup, exit 3), not a valid set-up
+    m_eff = diameter**2 / (1.0 + diameter**2)
+    k = 4.934802200544679
+    v_max = min(1.5, math.sqrt(2.0 * k * 0.35 ** (alpha + 1.0) / ((alpha + 1.0) * m_eff)))
     return ImpactConfig.model_validate({
         "bed": {"n": n, "width": width, "height": height, "polydispersity": poly,
                 "seed": draw(st.integers(0, 2**16)), "settle_ke": 1e-4, "settle_drag": 0.5,
                 "relax_time": 1.0, "max_settle_time": 60.0},
-        "contact": {"alpha": draw(st.sampled_from([1.0, 1.4, 1.5, 2.0]) | st.floats(1.0, 2.0)),
+        "contact": {"alpha": alpha,
                     "grain": pair(), "wall": pair(),
                     "damping": draw(st.sampled_from(["paper", "exact", "exact_pair"]))},
-        "intruder": {"diameter": draw(st.floats(2.0, 4.0)), "v0": draw(st.floats(0.05, 1.5)),
+        "intruder": {"diameter": diameter, "v0": draw(st.floats(0.05, v_max)),
                      "x": draw(st.floats(0.0, 1.0))},
         "run": {"dt": dt, "t_max": 3.0, "t_contact_max": 30.0, "threads": 1,
                 "record_every": draw(st.integers(1, 300)),

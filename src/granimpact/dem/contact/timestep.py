@@ -60,6 +60,8 @@ def stable_dt(w2: float, c: float) -> float:
     if w2 <= 0.0:
         return math.inf
     lo, hi = 0.0, 4.0 / math.sqrt(w2)
+    if not math.isfinite(hi):  # a subnormal stiffness (e.g. kt_ratio = 5e-324): no bound
+        return math.inf
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         rho = max(abs(np.linalg.eigvals(_scheme_matrix(w2, c, mid))))
