@@ -60,11 +60,14 @@ def stable_dt(w2: float, c: float) -> float:
     if w2 <= 0.0:
         return math.inf
     lo, hi = 0.0, 4.0 / math.sqrt(w2)
-    if not math.isfinite(hi):  # a subnormal stiffness (e.g. kt_ratio = 5e-324): no bound
+    if not math.isfinite(hi) or hi > 1e100:  # a vanishing stiffness (kt_ratio = 5e-324)
         return math.inf
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        rho = max(abs(np.linalg.eigvals(_scheme_matrix(w2, c, mid))))
+        with np.errstate(all="ignore"):
+            m = _scheme_matrix(w2, c, mid)
+        # a step whose matrix overflows (huge damping c dt) is not stable
+        rho = max(abs(np.linalg.eigvals(m))) if np.all(np.isfinite(m)) else math.inf
         if rho <= 1.0 + 1e-12:
             lo = mid
         else:
