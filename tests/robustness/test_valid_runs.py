@@ -117,7 +117,9 @@ def test_alpha_beds_of_400_grains_settle(tmp_path, alpha, seed):
         "contact": {"alpha": alpha}, "intruder": {"diameter": 4.0}, "run": {"threads": 1}})
     bed = prepare_bed(cfg, cache_dir=tmp_path, threads=1)
     assert np.all(np.isfinite(bed.state.pos)) and np.all(np.isfinite(bed.state.vel))
-    assert 0.75 < bed.stats["packing_fraction"] < 0.9
+    # a settled random packing; the upper bound allows for the overlaps at alpha = 2 (about
+    # 0.07 d at the bottom under the default stiffness), which the disk-area count includes
+    assert 0.75 < bed.stats["packing_fraction"] < 0.95
 
 
 def test_probe_counts_reported():
