@@ -15,6 +15,8 @@ import pytest
 from granimpact.config import ImpactConfig
 from granimpact.errors import InputError
 
+from cli_fixture import cli  # noqa: F401  (fixture)
+
 #: 60 grains, settled loosely (a second or two), and a 2 tau_c impact.
 SMALL = dict(bed=dict(n=60, width=12.0, height=10.0, settle_ke=1e-4, relax_time=1.0,
                       max_settle_time=60.0, settle_drag=0.5),

@@ -15,6 +15,8 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from granimpact.config import ImpactConfig, apply_params
 from granimpact.errors import InputError
 
+from cli_fixture import cli  # noqa: F401  (fixture)
+
 SETTINGS = settings(max_examples=300, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
                                            HealthCheck.too_slow])

@@ -1,4 +1,4 @@
-"""Helpers of the robustness suite: the CLI run in-process through its one error handler."""
+"""The CLI run in-process through its one error handler (a fixture the modules import)."""
 
 from __future__ import annotations
 
