@@ -7,6 +7,7 @@ write nothing.
 from __future__ import annotations
 
 import math
+import os
 
 import annotated_types as at
 import pytest
@@ -175,3 +176,91 @@ def test_every_flag_refuses_invalid_values(cli, tmp_path_factory, case):
 def test_probe_counts_reported():
     """Not a check: prints the probe counts of this module for the report."""
     print(f"invalid-input probes: api {PROBES['api']}, cli {PROBES['cli']}")
+
+
+# -- the exact probes that once failed (exit 1 with a traceback, or a late failure) -----------
+ISSUE_PROBES = [
+    (["impact", "--t-max", "inf"], "run.t_max"),
+    (["bed", "--width", "inf"], "bed.width"),
+    (["contact-check", "--diameter", "0"], "--diameter"),
+    (["contact-check", "--diameter", "-1"], "--diameter"),
+    (["contact-check", "--diameter", "inf"], "--diameter"),
+    (["contact-check", "--v", "inf"], "--v"),
+    (["impact", "--name", "../x"], "--name"),
+    (["impact", "--name", "a/b"], "--name"),
+    (["impact", "--snapshot-every", "1e-300"], "run.snapshot_every"),
+]
+CONFIG_PROBES = [
+    ("[bed]\nrelax_time = inf\n", "bed.relax_time"),
+    ("[contact]\nk_n = inf\n", "contact.k_n"),
+    ("[bed]\nwidth = nan\n", "bed.width"),
+    ("[bed]\nn = true\n", "bed.n"),
+    ("[bed]\nn = 400.0\n", "bed.n"),
+    ("[run]\nt_max = inf\n", "run.t_max"),
+    ("[run]\nstop_at_rest = 1\n", "run.stop_at_rest"),
+    ("[contact]\nstiffness = 1e-6\n", "contact.stiffness"),   # too soft: refused before settling
+    ("[contact]\nstiffness = 1e6\n", "run.dt"),              # too stiff for dt
+    ("[contact.grain]\ne = 1e-300\n", "run.dt"),             # overdamped beyond the step
+    ("[bed]\ntop_gap = 5.0\n[intruder]\ndiameter = 10.0\n", "bed.top_gap"),  # hits the top wall
+]
+
+
+@pytest.mark.parametrize("args,named", ISSUE_PROBES, ids=[" ".join(a) for a, _ in ISSUE_PROBES])
+def test_issue_probes_exit_2(cli, tmp_path, args, named):
+    extra = ["--cache", tmp_path / "cache"] if args[0] in ("impact", "bed") else []
+    if args[0] == "impact":
+        extra += ["--out", tmp_path / "out"]
+    r = cli(*args, *extra)
+    assert r.code == 2 and named in r.err and "Traceback" not in r.err, (r.code, r.err)
+    assert r.err.count("\n") == 1  # one line
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("text,named", CONFIG_PROBES, ids=[n for _, n in CONFIG_PROBES])
+def test_config_file_probes_exit_2_before_any_work(cli, tmp_path, text, named):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(text)
+    r = cli("impact", "--config", cfg, "--cache", tmp_path / "cache", "--out", tmp_path / "out")
+    assert r.code == 2 and named in r.err and "Traceback" not in r.err, (r.code, r.err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]  # no bed settled, no run
+
+
+def test_unreadable_config_files_exit_2(cli, tmp_path):
+    (tmp_path / "bin.toml").write_bytes(bytes(range(256)))
+    (tmp_path / "latin.toml").write_bytes("[bed]\n# caf\xe9\n".encode("latin-1"))
+    for path, words in ((tmp_path, "directory"), (tmp_path / "bin.toml", "UTF-8"),
+                        (tmp_path / "latin.toml", "UTF-8"), (tmp_path / "none.toml", "not found")):
+        r = cli("config", "--config", path)
+        assert r.code == 2 and words in r.err and str(path) in r.err, r.err
+
+
+def test_empty_config_is_the_defaults_with_a_note(cli, tmp_path):
+    import json
+
+    (tmp_path / "e.toml").write_text("")
+    r = cli("config", "--config", tmp_path / "e.toml", "--json")
+    assert r.code == 0 and "empty" in r.err
+    assert json.loads(r.out) == ImpactConfig().model_dump()
+
+
+def test_unwritable_out_and_cache_exit_2(cli, tmp_path):
+    (tmp_path / "file").write_text("x")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        for flag, path in (("--out", tmp_path / "file"), ("--cache", tmp_path / "file"),
+                           ("--out", ro / "sub"), ("--cache", ro)):
+            args = ["--cache", tmp_path / "c", "--out", tmp_path / "o"]
+            args[args.index(flag) + 1] = path
+            r = cli("impact", "--n", "60", "--width", "12", "--height", "10", *args)
+            if os.geteuid() == 0 and path.is_relative_to(ro):
+                continue  # root writes anywhere
+            assert r.code == 2 and flag in r.err and "Traceback" not in r.err, (flag, r.err)
+    finally:
+        ro.chmod(0o700)
+
+
+def test_verbose_flag_adds_the_traceback(cli, tmp_path):
+    r = cli("-v", "bed", "--width", "inf", "--cache", tmp_path)
+    assert r.code == 2 and "Traceback" in r.err
