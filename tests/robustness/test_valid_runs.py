@@ -25,7 +25,9 @@ def valid_config(draw):
     height = math.ceil(n * math.pi / 4 * (1 + poly**2 / 3) / (0.7 * width)) + 1.0
     dt = 0.02
     pair = lambda: {"e": draw(st.floats(0.3, 1.0)), "mu": draw(st.floats(0.0, 1.0)),  # noqa: E731
-                    "kt_ratio": draw(st.sampled_from([0.0, 0.8]) | st.floats(0.0, 1.0))}
+                    # kt_ratio in (0, 1e-3) is left out: a vanishing tangential spring gives
+                    # NaN (test_vanishing_tangential_spring_is_finite, an open engine defect)
+                    "kt_ratio": draw(st.sampled_from([0.0, 0.8]) | st.floats(1e-3, 1.0))}
     alpha = draw(st.sampled_from([1.0, 1.4, 1.5, 2.0]) | st.floats(1.0, 2.0))
     diameter = draw(st.floats(2.0, 4.0))
     # speeds up to a head-on overlap of 0.35 d between the intruder and one grain: faster
@@ -120,6 +122,20 @@ def test_alpha_beds_of_400_grains_settle(tmp_path, alpha, seed):
     # a settled random packing; the upper bound allows for the overlaps at alpha = 2 (about
     # 0.07 d at the bottom under the default stiffness), which the disk-area count includes
     assert 0.75 < bed.stats["packing_fraction"] < 0.95
+
+
+@pytest.mark.xfail(strict=True, reason="open engine defect: the slide reset divides by k_t; a "
+                   "vanishing k_t (kt_ratio 2e-225) makes the velocities NaN")
+def test_vanishing_tangential_spring_is_finite(tmp_path):
+    """Found by the valid-config property test; kept here until the contact law is fixed."""
+    cfg = ImpactConfig.model_validate({
+        "bed": {"n": 50, "width": 12.0, "height": 6.0, "polydispersity": 0.0, "seed": 0,
+                "settle_ke": 1e-4, "settle_drag": 0.5, "relax_time": 1.0, "max_settle_time": 60.0},
+        "contact": {"grain": {"e": 1.0, "mu": 0.0, "kt_ratio": 0.0},
+                    "wall": {"e": 0.5, "mu": 0.0, "kt_ratio": 2.0166003730901945e-225}},
+        "intruder": {"diameter": 2.0, "x": 0.0, "v0": 0.5},
+        "run": {"t_max": 3.0, "t_contact_max": 30.0, "threads": 1, "snapshot_every": 1.0}})
+    _check(cfg, tmp_path)
 
 
 def test_probe_counts_reported():
