@@ -8,7 +8,8 @@ from typing import Optional
 
 import typer
 
-from .common import CACHE_DIR_HELP, JSON_HELP, THREADS_HELP, console, emit
+from .common import (CACHE_DIR_HELP, JSON_HELP, THREADS_HELP, console, emit, file_stem, finite,
+                     writable_dir)
 
 Opt = typer.Option
 
@@ -23,6 +24,10 @@ def build_config(config: Optional[Path] = None, base: dict | None = None, **flag
 
     cfg = load_toml(config) if config else (ImpactConfig.model_validate(base) if base else ImpactConfig())
     model = flags.pop("model", None)
+    if model is not None and model not in (1, 2):
+        from ..errors import InputError
+
+        raise InputError(f"--model must be 1 (static friction) or 2 (kinetic only), got {model}")
     if model is not None:
         cfg = cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
         cfg = ImpactConfig.model_validate(cfg.model_dump())
@@ -87,10 +92,9 @@ def _bed(cfg, cache, threads, quiet=False):
     from ..dem.bed import prepare_bed
     from ..io.bedfile import bed_path, default_cache_dir
 
-    cache = cache or default_cache_dir()
+    cache = writable_dir(cache or default_cache_dir(), "--cache-dir")
     path = bed_path(cache, cfg.bed_key())
-    cached = path.exists()
-    with _progress("settling bed" if not cached else "loading bed", not quiet) as prog:
+    with _progress("bed", not quiet) as prog:
         task = prog.add_task("bed", total=1.0)
 
         def cb(t, ke):
@@ -101,7 +105,7 @@ def _bed(cfg, cache, threads, quiet=False):
 
         bed = prepare_bed(cfg, cache_dir=cache, threads=threads, progress=cb)
         prog.update(task, completed=1.0)
-    return bed, path, cached
+    return bed, path, bed.cached  # true only when the entry was valid and used
 
 
 def _emit_impact(res, as_json: bool) -> None:
@@ -230,11 +234,15 @@ def register(app: typer.Typer) -> None:
                            record_every=record_every, snapshot_every=snapshot_every,
                            stop_at_rest=stop_at_rest, n=n, width=width, height=height,
                            seed=seed, threads=threads)
+        stem = file_stem(name) if name is not None else None
+        from ..dem.checks import check_setup
         from ..dem.impact import intruder_body
 
         intruder_body(cfg.intruder)  # a bad outline fails now, not after settling the bed
+        check_setup(cfg)  # before the bed is settled
+        out = writable_dir(out, "--out")
         bed, _, _ = _bed(cfg, cache_dir, cfg.run.threads, quiet=as_json)
-        path = Path(out) / f"{name or 'impact-' + config_hash(cfg.model_dump())}.h5"
+        path = Path(out) / f"{stem or 'impact-' + config_hash(cfg.model_dump())}.h5"
         with _progress("impact", not as_json) as prog:
             task = prog.add_task("impact", total=1.0)
             res = run_impact(cfg, out=path, bed=bed, progress=lambda f: prog.update(task, completed=f))
@@ -271,6 +279,10 @@ def register(app: typer.Typer) -> None:
 
         if pair not in ("grain", "wall", "intruder", "all"):
             raise InputError(f"--pair must be grain, wall, intruder or all, got {pair!r}")
+        finite(v, "--v", lo=0.0)
+        finite(angle, "--angle", lo=-math.pi / 2, hi=math.pi / 2)
+        finite(diameter, "--diameter", lo=0.0)
+        finite(dt, "--dt", lo=0.0, hi=0.1, hi_open=False)
         cfg = build_config(config, model=model, alpha=alpha, damping=damping)
         if pair == "all":
             if e is not None or mu is not None:
@@ -341,8 +353,8 @@ def register(app: typer.Typer) -> None:
         if quick:
             flags.update(n=1500, width=50.0, height=30.0, t_max=150.0)
         cfg = build_config(None, **flags)
+        out = writable_dir(out, "--out")
         bed, _, _ = _bed(cfg, cache_dir, cfg.run.threads, quiet=as_json)
-        out = Path(out)
         path = out / "impact.h5"
         with _progress("impact", not as_json) as prog:
             task = prog.add_task("impact", total=1.0)

@@ -16,7 +16,7 @@ from ..errors import InputError, SimulationBlowup
 from ..io.checkpoint import SnapshotSpool, checkpoint_path, read_checkpoint, spool_path
 from ..units import UnitSystem
 from .bed import Bed, prepare_bed
-from ..kinds import GRAIN, INTRUDER
+from ..kinds import GRAIN, INTRUDER, WALL
 from ..io.runfile import SERIES_COLUMNS, RunWriter
 from .simulation import Simulation
 from .writers import (CheckpointWriter, ContactWatcher, ImpactRecorder, Periodic, SnapshotWriter, StopAfterContact,
@@ -220,6 +220,9 @@ def run_impact(cfg: ImpactConfig | None = None, out: str | Path | None = None, b
         return _drive(_seeded_session(start_from, cfg, out, threads), progress, csv)
     if cfg is None:
         raise InputError("run_impact needs a config (or resume=...)")
+    from .checks import check_setup
+
+    check_setup(cfg)  # before the bed is prepared: a run that cannot work fails at once
     threads = cfg.run.threads if threads is None else threads
     if bed is None:
         bed = prepare_bed(cfg, cache_dir=cache_dir, threads=threads)
@@ -235,12 +238,22 @@ def run_impact(cfg: ImpactConfig | None = None, out: str | Path | None = None, b
         m_i = ic.mass_value
         idx = state.append(pos=(x0, yc), vel=(0.0, -ic.v0), omega=0.0, radius=R, mass=m_i,
                            kind=INTRUDER)
+        R_top = R
     else:
         yc, surface = place_body(state, x0, body, ic.theta0, ic.gap)
+        R_top = body.bounding_radius
         m_i = body.mass
         R = body.bounding_radius
         idx = state.append(pos=(x0, yc), vel=(0.0, -ic.v0), omega=ic.omega0, radius=R,
                            mass=m_i, kind=INTRUDER, shape=body, theta=ic.theta0)
+    walls = state.kind == WALL
+    if walls.any():
+        y_top = float(np.max(state.pos[walls, 1] - state.radius[walls]))
+        if yc + R_top >= y_top:
+            raise InputError(
+                f"the intruder (intruder.diameter = {ic.diameter:g} d, intruder.gap = "
+                f"{ic.gap:g} d) launched above the bed surface at {surface:.1f} d reaches the "
+                f"top wall at {y_top:.1f} d: raise bed.top_gap or lower intruder.diameter")
     # the bed's springs (pairs of bed bodies, whose ids the appended intruder leaves alone)
     sim = _simulation(cfg, state, threads, history=bed.history)
     if body is not None:

@@ -58,23 +58,25 @@ def write_checkpoint(path: Path, arrays: dict, config_json: str, resume: dict | 
 
 def read_checkpoint(path: Path) -> tuple[dict, str]:
     """The arrays and scalars of a checkpoint file, and its config (JSON). The writers'
-    state, when present, is under the key ``"resume"`` (a dict)."""
+    state, when present, is under the key ``"resume"`` (a dict). InputError when it is not a
+    readable checkpoint file."""
     try:
-        f = h5py.File(path, "r")
-    except (OSError, FileNotFoundError) as exc:
-        raise InputError(f"cannot open checkpoint {path}: {exc}") from None
-    with f:
-        if f.attrs.get("format") != CHECKPOINT_FORMAT:
-            raise InputError(f"{path} is not a granimpact checkpoint file")
-        g = f["checkpoint"]
-        out = {k: g[k][()] for k in g if isinstance(g[k], h5py.Dataset)}
-        out.update({k: g.attrs[k] for k in g.attrs})
-        if "resume" in g:
-            r = g["resume"]
-            res = json.loads(r.attrs["state"])
-            res.update({k: r[k][()] for k in r})
-            out["resume"] = res
-        return out, str(f.attrs["config"])
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("format") != CHECKPOINT_FORMAT:
+                raise InputError(f"{path} is not a granimpact checkpoint file")
+            g = f["checkpoint"]
+            out = {k: g[k][()] for k in g if isinstance(g[k], h5py.Dataset)}
+            out.update({k: g.attrs[k] for k in g.attrs})
+            if "resume" in g:
+                r = g["resume"]
+                res = json.loads(r.attrs["state"])
+                res.update({k: r[k][()] for k in r})
+                out["resume"] = res
+            return out, str(f.attrs["config"])
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise InputError(f"{path}: damaged checkpoint file: {type(exc).__name__}: {exc}") from None
 
 
 class SnapshotSpool:
