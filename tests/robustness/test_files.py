@@ -185,14 +185,14 @@ def test_cli_bed_reports_cached_truthfully(made, tmp_path, cli):
     root, _ = made
     cache = tmp_path / "cache"
     shutil.copytree(root / "cache", cache)
-    args = ["bed", "--n", "60", "--width", "12", "--height", "10", "--cache", cache, "--json"]
+    args = ["bed", "--n", "60", "--width", "12", "--height", "10", "--cache-dir", cache, "--json"]
     cfgfile = tmp_path / "c.toml"
     cfgfile.write_text(small().to_toml())
-    r = cli("bed", "--config", cfgfile, "--cache", cache, "--json")
+    r = cli("bed", "--config", cfgfile, "--cache-dir", cache, "--json")
     assert r.code == 0, r.err
     assert json.loads(r.out)["cached"] is True
     _garbled(_entry(cache), _entry(cache), np.random.default_rng(1), n=400)
-    r = cli("bed", "--config", cfgfile, "--cache", cache, "--json")
+    r = cli("bed", "--config", cfgfile, "--cache-dir", cache, "--json")
     assert r.code == 0, r.err
     assert json.loads(r.out)["cached"] is False
     del args

@@ -128,7 +128,7 @@ FLAGS = {
             "--polydispersity": "bed.polydispersity", "--seed": "bed.seed",
             "--e": "contact.grain.e", "--mu": "contact.grain.mu", "--alpha": "contact.alpha",
             "--threads": "run.threads", "--model": "--model"},
-    "contact-check": {"--v": "--v", "--angle": "--angle", "--diameter": "--diameter",
+    "contact-check": {"--v0": "--v0", "--angle": "--angle", "--diameter": "--diameter",
                       "--dt": "--dt", "--e": "contact.grain.e", "--mu": "contact.grain.mu",
                       "--alpha": "contact.alpha", "--model": "--model"},
 }
@@ -141,7 +141,7 @@ BAD = {"--v0": ["-1", "21", "inf", "nan"], "--e": ["0", "1.5", "-inf", "nan"],
        "--n": ["0", "-5", "100000000"], "--width": ["inf", "2", "nan"],
        "--height": ["inf", "0.5"], "--seed": ["-1"], "--threads": ["-3"],
        "--polydispersity": ["1", "-0.1", "nan"], "--model": ["0", "3"],
-       "--v": ["0", "-1", "inf", "nan"], "--angle": ["2", "-2", "inf"]}
+       "--v0": ["-1", "inf", "nan"], "--angle": ["2", "-2", "inf"]}
 
 
 @st.composite
@@ -163,7 +163,7 @@ def test_every_flag_refuses_invalid_values(cli, tmp_path_factory, case):
     tmp = tmp_path_factory.mktemp("bad")
     extra = []
     if cmd in ("impact", "bed"):
-        extra = ["--cache", tmp / "cache"] + (["--out", tmp / "out"] if cmd == "impact" else [])
+        extra = ["--cache-dir", tmp / "cache"] + (["--out", tmp / "out"] if cmd == "impact" else [])
     r = cli(cmd, flag, value, *extra)
     assert r.code == 2, (cmd, flag, value, r.code, r.err)
     named = FLAGS[cmd][flag]
@@ -185,7 +185,7 @@ ISSUE_PROBES = [
     (["contact-check", "--diameter", "0"], "--diameter"),
     (["contact-check", "--diameter", "-1"], "--diameter"),
     (["contact-check", "--diameter", "inf"], "--diameter"),
-    (["contact-check", "--v", "inf"], "--v"),
+    (["contact-check", "--v0", "inf"], "--v0"),
     (["impact", "--name", "../x"], "--name"),
     (["impact", "--name", "a/b"], "--name"),
     (["impact", "--snapshot-every", "1e-300"], "run.snapshot_every"),
@@ -207,7 +207,7 @@ CONFIG_PROBES = [
 
 @pytest.mark.parametrize("args,named", ISSUE_PROBES, ids=[" ".join(a) for a, _ in ISSUE_PROBES])
 def test_issue_probes_exit_2(cli, tmp_path, args, named):
-    extra = ["--cache", tmp_path / "cache"] if args[0] in ("impact", "bed") else []
+    extra = ["--cache-dir", tmp_path / "cache"] if args[0] in ("impact", "bed") else []
     if args[0] == "impact":
         extra += ["--out", tmp_path / "out"]
     r = cli(*args, *extra)
@@ -220,7 +220,7 @@ def test_issue_probes_exit_2(cli, tmp_path, args, named):
 def test_config_file_probes_exit_2_before_any_work(cli, tmp_path, text, named):
     cfg = tmp_path / "c.toml"
     cfg.write_text(text)
-    r = cli("impact", "--config", cfg, "--cache", tmp_path / "cache", "--out", tmp_path / "out")
+    r = cli("impact", "--config", cfg, "--cache-dir", tmp_path / "cache", "--out", tmp_path / "out")
     assert r.code == 2 and named in r.err and "Traceback" not in r.err, (r.code, r.err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]  # no bed settled, no run
 
@@ -249,9 +249,9 @@ def test_unwritable_out_and_cache_exit_2(cli, tmp_path):
     ro.mkdir()
     ro.chmod(0o500)
     try:
-        for flag, path in (("--out", tmp_path / "file"), ("--cache", tmp_path / "file"),
-                           ("--out", ro / "sub"), ("--cache", ro)):
-            args = ["--cache", tmp_path / "c", "--out", tmp_path / "o"]
+        for flag, path in (("--out", tmp_path / "file"), ("--cache-dir", tmp_path / "file"),
+                           ("--out", ro / "sub"), ("--cache-dir", ro)):
+            args = ["--cache-dir", tmp_path / "c", "--out", tmp_path / "o"]
             args[args.index(flag) + 1] = path
             r = cli("impact", "--n", "60", "--width", "12", "--height", "10", *args)
             if os.geteuid() == 0 and path.is_relative_to(ro):
@@ -262,5 +262,5 @@ def test_unwritable_out_and_cache_exit_2(cli, tmp_path):
 
 
 def test_verbose_flag_adds_the_traceback(cli, tmp_path):
-    r = cli("-v", "bed", "--width", "inf", "--cache", tmp_path)
+    r = cli("-v", "bed", "--width", "inf", "--cache-dir", tmp_path)
     assert r.code == 2 and "Traceback" in r.err

@@ -56,7 +56,7 @@ def setup(tmp_path_factory):
     prepare_bed(cfg, cache_dir=root / "cache", threads=1)
     (root / "c.toml").write_text(cfg.to_toml())
     t0 = time.monotonic()
-    ref = _start(["impact", "--config", root / "c.toml", "--cache", root / "cache",
+    ref = _start(["impact", "--config", root / "c.toml", "--cache-dir", root / "cache",
                   "--out", root / "ref", "--name", "r"], root)
     assert ref.wait(timeout=300) == 0, ref.stderr.read().decode()
     return root, time.monotonic() - t0
@@ -66,7 +66,7 @@ def setup(tmp_path_factory):
 def test_killed_impact_restarts_to_the_same_result(setup, tmp_path, seed):
     root, wall = setup
     rng = np.random.default_rng(seed)
-    args = ["impact", "--config", root / "c.toml", "--cache", root / "cache", "--out",
+    args = ["impact", "--config", root / "c.toml", "--cache-dir", root / "cache", "--out",
             tmp_path, "--name", "r"]
     PROBES["impact_kills"] += 1
     _kill_after(_start(args, tmp_path), float(rng.uniform(0.2, 1.1 * wall)))

@@ -265,7 +265,7 @@ def register(app: typer.Typer) -> None:
                                      "grain-intruder, and the walls' e = 0.1 gives no rebound), "
                                      "'exact' (exact for two mean grains only) or 'exact_pair' "
                                      "(exact for every pair kind and size)"),
-        diameter: float = Opt(1.0, help="diameter of the second body [d] (the first is a mean grain); ignored with --pair all"),
+        diameter: float = Opt(1.0, help="diameter of the second body [d], in (0, 1e4] (the first is a mean grain); ignored with --pair all"),
         dt: float = Opt(0.002, help="time step [tau_c] (small: this measures the law, not the integrator)"),
         config: Optional[Path] = Opt(None, "--config", help=CONFIG_HELP),
         as_json: bool = Opt(False, "--json", help=JSON_HELP),
@@ -279,9 +279,9 @@ def register(app: typer.Typer) -> None:
 
         if pair not in ("grain", "wall", "intruder", "all"):
             raise InputError(f"--pair must be grain, wall, intruder or all, got {pair!r}")
-        finite(v, "--v", lo=0.0)
+        finite(v0, "--v0", lo=0.0)
         finite(angle, "--angle", lo=-math.pi / 2, hi=math.pi / 2)
-        finite(diameter, "--diameter", lo=0.0)
+        finite(diameter, "--diameter", lo=0.0, hi=1e4, hi_open=False)
         finite(dt, "--dt", lo=0.0, hi=0.1, hi_open=False)
         cfg = build_config(config, model=model, alpha=alpha, damping=damping)
         if pair == "all":

@@ -246,9 +246,9 @@ def run_impact(cfg: ImpactConfig | None = None, out: str | Path | None = None, b
         R = body.bounding_radius
         idx = state.append(pos=(x0, yc), vel=(0.0, -ic.v0), omega=ic.omega0, radius=R,
                            mass=m_i, kind=INTRUDER, shape=body, theta=ic.theta0)
-    walls = state.kind == WALL
+    walls = (state.kind == WALL) & (state.pos[:, 1] > surface)  # the top wall, if any
     if walls.any():
-        y_top = float(np.max(state.pos[walls, 1] - state.radius[walls]))
+        y_top = float(np.min(state.pos[walls, 1] - state.radius[walls]))
         if yc + R_top >= y_top:
             raise InputError(
                 f"the intruder (intruder.diameter = {ic.diameter:g} d, intruder.gap = "
