@@ -283,8 +283,3 @@ def test_sweep_options_refused_before_anything_runs(tmp_path, opts, field):
 
     with pytest.raises(InputError, match=field):
         parse_spec({"sweep": opts, "bed": SMALL["bed"]}, base_dir=tmp_path)
-
-
-def test_probe_counts_reported():
-    """Not a check: prints the probe counts of this module for the report."""
-    print(f"corruption probes: {PROBES}")

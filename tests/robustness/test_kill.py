@@ -144,8 +144,3 @@ def test_killed_sweep_driver_resumes_without_loss_or_duplicates(sweep_ref, tmp_p
         pd.testing.assert_frame_equal(pd.read_csv(runs / f"{rid}.csv"),
                                       pd.read_csv(root / "sref" / "runs" / f"{rid}.csv"))
     assert not list(runs.glob(".*.tmp"))
-
-
-def test_probe_counts_reported():
-    """Not a check: prints the probe counts of this module for the report."""
-    print(f"kill probes: {PROBES}")

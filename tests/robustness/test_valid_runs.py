@@ -124,10 +124,9 @@ def test_alpha_beds_of_400_grains_settle(tmp_path, alpha, seed):
     assert 0.75 < bed.stats["packing_fraction"] < 0.95
 
 
-@pytest.mark.xfail(strict=True, reason="open engine defect: the slide reset divides by k_t; a "
-                   "vanishing k_t (kt_ratio 2e-225) makes the velocities NaN")
 def test_vanishing_tangential_spring_is_finite(tmp_path):
-    """Found by the valid-config property test; kept here until the contact law is fixed."""
+    """Found by the valid-config property test: the slide reset F/k_t overflowed for a
+    vanishing k_t (kt_ratio 2e-225); such a spring now counts as none."""
     cfg = ImpactConfig.model_validate({
         "bed": {"n": 50, "width": 12.0, "height": 6.0, "polydispersity": 0.0, "seed": 0,
                 "settle_ke": 1e-4, "settle_drag": 0.5, "relax_time": 1.0, "max_settle_time": 60.0},
@@ -136,8 +135,3 @@ def test_vanishing_tangential_spring_is_finite(tmp_path):
         "intruder": {"diameter": 2.0, "x": 0.0, "v0": 0.5},
         "run": {"t_max": 3.0, "t_contact_max": 30.0, "threads": 1, "snapshot_every": 1.0}})
     _check(cfg, tmp_path)
-
-
-def test_probe_counts_reported():
-    """Not a check: prints the probe counts of this module for the report."""
-    print(f"valid-config probes: {PROBES}")

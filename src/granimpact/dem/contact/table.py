@@ -18,6 +18,7 @@ from .damping import (MODE_MASS_VELOCITY, MODE_SCALE_FREE, gamma_exact, gamma_pa
 (P_K, P_ALPHA, P_DAMP, P_MODE, P_KT, P_MU, P_ACTIVE, P_LEVER, P_ROTATE, P_SLIDE_DAMP,
  P_CLAMP) = range(11)
 N_PARAMS = 11
+KT_RATIO_MIN = 1e-12  # k_t / k below this is no tangential spring (see ContactTable)
 ETA_T_RATIO = 0.5  # eta_t = eta_n / 2 (the paper's gamma_t = gamma_n / 2)
 
 
@@ -49,7 +50,9 @@ class ContactTable:
             row = np.zeros(N_PARAMS)
             row[P_K] = cfg.stiffness
             row[P_ALPHA] = cfg.alpha
-            row[P_KT] = pp.kt_ratio * cfg.stiffness
+            # a spring softer than KT_RATIO_MIN k cannot hold a contact, and its length at the
+            # Coulomb limit (F / k_t) would overflow: it counts as no spring
+            row[P_KT] = pp.kt_ratio * cfg.stiffness if pp.kt_ratio >= KT_RATIO_MIN else 0.0
             row[P_MU] = pp.mu
             row[P_ACTIVE] = 1.0
             row[P_MODE], row[P_DAMP] = damping_row(cfg, pp.e)
