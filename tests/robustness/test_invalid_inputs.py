@@ -172,6 +172,34 @@ def test_every_flag_refuses_invalid_values(cli, tmp_path_factory, case):
     assert "Traceback" not in r.err
     assert list(tmp.iterdir()) == []  # nothing written, not even the folders
 
+
+# -- the exact probes that once failed (exit 1 with a traceback, or a late failure) -----------
+ISSUE_PROBES = [
+    (["impact", "--t-max", "inf"], "run.t_max"),
+    (["bed", "--width", "inf"], "bed.width"),
+    (["contact-check", "--diameter", "0"], "--diameter"),
+    (["contact-check", "--diameter", "-1"], "--diameter"),
+    (["contact-check", "--diameter", "inf"], "--diameter"),
+    (["contact-check", "--v0", "inf"], "--v0"),
+    (["impact", "--name", "../x"], "--name"),
+    (["impact", "--name", "a/b"], "--name"),
+    (["impact", "--snapshot-every", "1e-300"], "run.snapshot_every"),
+]
+CONFIG_PROBES = [
+    ("[bed]\nrelax_time = inf\n", "bed.relax_time"),
+    ("[contact]\nk_n = inf\n", "contact.k_n"),
+    ("[bed]\nwidth = nan\n", "bed.width"),
+    ("[bed]\nn = true\n", "bed.n"),
+    ("[bed]\nn = 400.0\n", "bed.n"),
+    ("[run]\nt_max = inf\n", "run.t_max"),
+    ("[run]\nstop_at_rest = 1\n", "run.stop_at_rest"),
+    ("[contact]\nstiffness = 1e-6\n", "contact.stiffness"),   # too soft: refused before settling
+    ("[contact]\nstiffness = 1e6\n", "run.dt"),              # too stiff for dt
+    ("[contact.grain]\ne = 1e-300\n", "run.dt"),             # overdamped beyond the step
+    ("[bed]\ntop_gap = 5.0\n[intruder]\ndiameter = 10.0\n", "bed.top_gap"),  # hits the top wall
+]
+
+
 @pytest.mark.parametrize("args,named", ISSUE_PROBES, ids=[" ".join(a) for a, _ in ISSUE_PROBES])
 def test_issue_probes_exit_2(cli, tmp_path, args, named):
     extra = ["--cache-dir", tmp_path / "cache"] if args[0] in ("impact", "bed") else []
