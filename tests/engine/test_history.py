@@ -61,6 +61,7 @@ def test_history_placed_into_a_fresh_list_and_bad_history_refused():
 #: springs or not, which would hide what the springs do
 MODEL1 = dict(bed=dict(n=200, width=14.0, height=16.0, settle_mu=None, settle_ke=1e-10,
                        relax_time=100.0, top_gap=10.0),
+              intruder=dict(diameter=4.0),  # only the bed is used; it must fit below the top wall
               run=dict(threads=1))
 
 
