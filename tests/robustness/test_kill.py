@@ -132,6 +132,8 @@ def test_killed_sweep_driver_resumes_without_loss_or_duplicates(sweep_ref, tmp_p
     ref = pd.read_parquet(root / "sref" / "results.parquet").set_index("run_id")
     if runs.exists():
         for h5 in runs.glob("*.h5"):  # whatever carries the final name is whole and right
+            if h5.name.endswith(".checkpoint.h5"):  # a killed run's checkpoint, kept for resume
+                continue
             pd.testing.assert_frame_equal(_series(h5), _series(root / "sref" / "runs" / h5.name))
     p = _start(_sweep(root, out), tmp_path)  # the lock died with the killed driver
     assert p.wait(timeout=400) == 0, p.stderr.read().decode()
