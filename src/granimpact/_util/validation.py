@@ -4,6 +4,8 @@ range."""
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -64,3 +66,17 @@ def check_positive(name: str, value, allow_zero: bool = False):
         raise InputError(f"{name}: must be finite and {'>= 0' if allow_zero else '> 0'}, "
                          f"got {value}")
     return arr if arr.ndim else float(arr)
+
+
+def writable_dir(path, flag: str) -> Path:
+    """``path`` as a folder that exists (made if missing) and can be written, else an
+    InputError naming ``flag``; checked before any work starts."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".write-probe-{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"{flag} {path}: not a writable folder ({exc.strerror or exc})") from None
+    return path

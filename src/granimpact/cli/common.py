@@ -131,20 +131,6 @@ class RichSweepProgress:
         self._bar.console.print(style + text)
 
 
-def writable_dir(path, flag: str) -> Path:
-    """``path`` as a folder that exists (made if missing) and can be written, else an
-    InputError naming ``flag``; checked before any work starts."""
-    path = Path(path)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / f".write-probe-{os.getpid()}"
-        probe.touch()
-        probe.unlink()
-    except OSError as exc:
-        raise InputError(f"{flag} {path}: not a writable folder ({exc.strerror or exc})") from None
-    return path
-
-
 def file_stem(name: str, flag: str = "--name") -> str:
     """A file name without folder parts (so that it stays inside the output folder)."""
     if (not name or name in (".", "..") or "/" in name or "\\" in name or "\0" in name

@@ -8,8 +8,8 @@ from typing import Optional
 
 import typer
 
-from .common import (CACHE_DIR_HELP, JSON_HELP, THREADS_HELP, console, emit, file_stem, finite,
-                     writable_dir)
+from .._util.validation import writable_dir
+from .common import CACHE_DIR_HELP, JSON_HELP, THREADS_HELP, console, emit, file_stem, finite
 
 Opt = typer.Option
 

@@ -19,6 +19,7 @@ from typing import Any, Callable
 import pandas as pd
 
 from ..config import ImpactConfig, config_hash, describe_validation, read_toml
+from .._util.validation import writable_dir
 from ..errors import InputError
 from ..fileio import atomic_path, write_text_atomic
 from ..io.bedfile import default_cache_dir
@@ -182,14 +183,7 @@ def run_sweep(spec: SweepSpec, out: str | Path | None = None, *, scheduler: str 
     runs_dir = out / "runs"
     cache = Path(cache_dir or spec.cache_dir or default_cache_dir())
     for what, folder in (("sweep folder (--out)", runs_dir), ("bed cache (--cache-dir)", cache)):
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            probe = folder / f".write-probe-{os.getpid()}"
-            probe.touch()
-            probe.unlink()
-        except OSError as exc:
-            raise InputError(f"{what} {folder} is not a writable folder: "
-                             f"{exc.strerror or exc}") from None
+        writable_dir(folder, what)
     cache = cache.resolve()
     with sweep_lock(out):
         return _run_locked(spec, out, runs_dir, cache, scheduler, client, workers, threads,
