@@ -97,14 +97,7 @@ def _dask_client(scheduler: str | None, workers: int, threads: int, cluster: str
         from .cluster import make_cluster
 
         jq = make_cluster(cluster, cluster_config, workers, threads)
-        client = Client(jq)
-        try:
-            yield client
-        finally:
-            with contextlib.suppress(Exception):
-                client.close(timeout=10)
-            with contextlib.suppress(Exception):
-                jq.close(timeout=10)
+        yield from _client_of(Client, jq)
         return
     if scheduler:
         client = Client(scheduler, timeout="30s")
@@ -123,14 +116,19 @@ def _dask_client(scheduler: str | None, workers: int, threads: int, cluster: str
                           "distributed.worker.daemon": True}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=":0", silence_logs=logging.CRITICAL, env=env)
-        client = Client(cluster)
-        try:
-            yield client
-        finally:
-            with contextlib.suppress(Exception):
-                client.close(timeout=10)
-            with contextlib.suppress(Exception):
-                cluster.close(timeout=10)
+        yield from _client_of(Client, cluster)
+
+
+def _client_of(Client, cluster):
+    """Yield a client of ``cluster``; close both afterwards, whatever happens."""
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        with contextlib.suppress(Exception):
+            client.close(timeout=10)
+        with contextlib.suppress(Exception):
+            cluster.close(timeout=10)
 
 
 def _announce(client, progress) -> None:
