@@ -15,14 +15,19 @@ TINY = dict(bed=dict(n=300, width=20.0, height=20.0, settle_ke=1e-6, relax_time=
             run=dict(t_max=30.0, threads=1, snapshot_every=10.0))
 
 
-def tiny_config(**sections):
-    """The tiny impact config with some sections updated, e.g. ``run={"t_max": 5.0}``."""
+def config_from(base: dict, **sections):
+    """The impact config ``base`` (a dict of sections) with some sections updated."""
     from granimpact.config import ImpactConfig
 
-    data = json.loads(json.dumps(TINY))
+    data = json.loads(json.dumps(base))
     for sec, upd in sections.items():
         data.setdefault(sec, {}).update(upd)
     return ImpactConfig.model_validate(data)
+
+
+def tiny_config(**sections):
+    """The tiny impact config with some sections updated, e.g. ``run={"t_max": 5.0}``."""
+    return config_from(TINY, **sections)
 
 
 @pytest.fixture(scope="session")

@@ -25,12 +25,9 @@ PROBES = {"run_file": 0, "bed_cache": 0, "checkpoint": 0}
 
 
 def small(**sections) -> ImpactConfig:
-    import json
+    from conftest import config_from
 
-    data = json.loads(json.dumps(SMALL))
-    for sec, upd in sections.items():
-        data.setdefault(sec, {}).update(upd)
-    return ImpactConfig.model_validate(data)
+    return config_from(SMALL, **sections)
 
 
 @pytest.fixture(scope="module")
