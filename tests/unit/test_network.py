@@ -146,6 +146,7 @@ def test_cli_participation(tmp_path):
     expected = np.sum(v[region] > 2.0 * v.mean()) / region.sum()
     assert s["P"][0] is None and s["P"][1] == pytest.approx(expected, rel=1e-12)
     assert s["front_source"] == "given"
+    assert s["units"]["v_f"] == "d/tau_c" and s["units"]["P"] == "1"
     assert (tmp_path / "participation.png").stat().st_size > 0
     bad = subprocess.run(cmd + ["--reference", "median"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "reference" in bad.stderr

@@ -60,6 +60,7 @@ def test_render_track_cli_and_video(tmp_path):
     assert res.exit_code == 0, res.output
     summary = json.loads(res.stdout.strip().splitlines()[-1])
     assert summary["frames"] == 4        # the evenly spaced snapshots of the run
+    assert summary["units"]["pixel_size_m"] == "m" and summary["units"]["frame_rate_hz"] == "Hz"
     frames = sorted((out / "frames").iterdir())
     assert len(frames) == 4 and all(p.suffix == ".png" for p in frames)
     assert sorted(p.name for p in out.iterdir()) == ["calibration.json", "frames", "impact.mp4", "truth.csv"]
@@ -70,6 +71,8 @@ def test_render_track_cli_and_video(tmp_path):
                                    "--radius-px", str(summary["intruder_radius_px"]), "--cutoff", "0",
                                    "--out", str(tmp_path / "t.csv"), "--json"])
     assert res.exit_code == 0, res.output
+    tsum = json.loads(res.stdout.strip().splitlines()[-1])
+    assert (tsum["units"]["z_max_m"], tsum["units"]["v_max_m_s"]) == ("m", "m/s")
     import pandas as pd
 
     tr = pd.read_csv(tmp_path / "t.csv")

@@ -222,6 +222,9 @@ def test_cli_fluctuations(tmp_path):
     # 6e4 samples: acf noise ~0.02 at 1/e -> ~6 % on tau; 15 % is ~2.5 sigma
     assert summary["tau_d"] == pytest.approx(TAU, rel=0.15)
     assert summary["tail_scale"] == pytest.approx(1.0, rel=0.1)
+    # CSV signals carry no unit: times are labelled as the input's, eta is dimensionless
+    assert summary["units"]["tau_d"] == "time unit of the input"
+    assert summary["units"]["tail_rate"] == "1"
     assert (out / "fluctuations.png").stat().st_size > 0
 
 

@@ -259,6 +259,7 @@ def test_cli_spacetime(tmp_path):
     assert s["v_f"] == pytest.approx(V_F, rel=0.02)
     assert s["L_d"] == pytest.approx(L_D, rel=0.01)
     assert s["v_f_lab"] == pytest.approx(s["v_f"])  # the intruder does not move here
+    assert (s["units"]["v_f"], s["units"]["L_d"], s["units"]["slice_width"]) == ("d/tau_c", "d", "rad")
     assert (tmp_path / "plots" / "spacetime.png").stat().st_size > 0
     assert _cli("spacetime", str(tmp_path / "nope.h5"), "--json").returncode == 2
     assert _cli("spacetime", str(tmp_path / "f.npz"), "--kernel", "box").returncode == 2

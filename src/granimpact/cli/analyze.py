@@ -53,6 +53,16 @@ def _theory(path: Path, v_f: float) -> dict:
             "d_over_t_c": 1.0 / tc, "v_f_over_d_t_c": v_f * tc if math.isfinite(v_f) else None}
 
 
+#: Units of the space-time summary (DEM run files and NPZ frames are both in DEM units).
+_MAP_UNITS = {**dict.fromkeys(("v_f", "v_f_err", "v_f_err_ols", "v_f_lab", "intruder_speed",
+                               "d_over_t_c"), "d/tau_c"),
+              **dict.fromkeys(("t0", "t_c"), "tau_c"),
+              **dict.fromkeys(("L_d", "L_d_err", "L_d_err_ols", "r_min", "r_max",
+                               "dr", "kernel_width"), "d"),
+              **dict.fromkeys(("m_prime", "v_f_over_d_t_c", "alpha"), "1"),
+              "direction": "rad", "slice_width": "rad", "stiffness": "m g/d", "v0": "d/tau_c"}
+
+
 @app.command("fluctuations")
 def fluctuations_cmd(
     runs: List[Path] = typer.Argument(..., help="Run files (DEM .h5), or CSV (columns t,F) / NPZ (t, F) force signals; pooled."),
@@ -88,6 +98,11 @@ def fluctuations_cmd(
         ff.compute(t, F, reset=False)
     summary = ff.summary
     summary["plot"] = _save(ff.plot(), out, "fluctuations.png")
+    # Run files are in DEM units; CSV/NPZ signals keep whatever time unit they were written in.
+    tu = "tau_c" if all(Path(p).suffix.lower() == ".h5" for p in runs) else "time unit of the input"
+    summary["units"] = {**dict.fromkeys(("dt", "tau_d", "tau_efold", "tau_fit", "tau_integral"), tu),
+                        **dict.fromkeys(("eta_mean", "eta_std", "tail_min", "tail_scale",
+                                         "tail_scale_err", "tail_rate", "tail_rate_lsq"), "1")}
     emit(summary, json_, title="force fluctuations")
 
 
@@ -165,6 +180,7 @@ def spacetime_cmd(
         summary["plot"] = _save(fig, out, "spacetime.png")
     else:
         summary["plot"] = None
+    summary["units"] = _MAP_UNITS
     emit(summary, json_, title="space-time map")
 
 
@@ -215,4 +231,6 @@ def participation_cmd(
     summary = {**pa.summary, "v_f": v_f, "t0": t0, "front_source": source,
                "n_frames": len(frames), "t": pa.t, "P": pa.P}
     summary["plot"] = _save(pa.plot(), out, "participation.png")
+    summary["units"] = {"v_f": "d/tau_c", "t0": "tau_c", "t": "tau_c", "slice_width": "rad",
+                        "P_mean": "1", "P_max": "1", "P_pooled": "1", "P": "1"}
     emit(summary, json_, title="participation ratio")

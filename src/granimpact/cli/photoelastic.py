@@ -94,7 +94,14 @@ def render_cmd(
         summary = render_run(run, out, movie=movie, fps=fps, px_per_d=px_per_d, d=d, fmt=fmt,
                              optics=optics,
                              progress=lambda n, total: prog.update(task, completed=n, total=total))
+    summary["units"] = {"shape": "px (rows, columns)", "pixel_size_m": "m", "frame_rate_hz": "Hz",
+                        "intruder_radius_px": "px", "render_s_per_frame": "s"}
     emit(summary, as_json, "photoelastic render")
+
+
+#: Units of the tracking summary (the key names carry them too).
+_TRACK_UNITS = {"cutoff_hz": "Hz", "pixel_size_m": "m", "z_max_m": "m", "v_max_m_s": "m/s",
+                "a_max_m_s2": "m/s^2", "centre_err_px_median": "px", "theta_err_rad_median": "rad"}
 
 
 def track_cmd(
@@ -145,6 +152,7 @@ def track_cmd(
                    search=search, min_contrast=min_contrast, progress=lambda k: prog.update(task, advance=1))
     tr.save_csv(out)
     summary = {**tr.summary, "out": str(out)}
+    summary["units"] = _TRACK_UNITS
     emit(summary, as_json, "track")
 
 
@@ -199,7 +207,9 @@ def signal_cmd(
                            cutoff=cutoff or math.nan)
     with atomic_path(out) as tmp:
         sig.to_frame().to_csv(tmp, index=False, float_format="%.10g")
-    emit({**sig.summary, "out": str(out)}, as_json, "signal")
+    emit({**sig.summary, "out": str(out),
+          "units": {"cutoff_hz": "Hz", "max_filtered": "image intensity (frame units)"}},
+         as_json, "signal")
 
 
 @app.command("g2")
@@ -236,7 +246,10 @@ def g2_cmd(
     fr = g2_spacetime_frames([stack[k] for k in range(n)], t_obj.t, g[["col", "row"]].to_numpy(float),
                              rad, calib, t_obj, cal.pixel_size, UnitSystem(d=d))
     save_spacetime_npz(out, fr)
-    emit({"frames": n, "grains": len(g), "g2_calibration": calib.summary, "out": str(out)}, as_json, "g2")
+    emit({"frames": n, "grains": len(g), "g2_calibration": calib.summary, "out": str(out),
+          "units": {"g2_calibration.slope": "G^2 per N", "g2_calibration.intercept": "G^2",
+                    "g2_calibration.radius_px": "px", "g2_calibration.f_max_N": "N"}},
+         as_json, "g2")
 
 
 @app.command("invert")
@@ -277,7 +290,7 @@ def invert_cmd(
     with atomic_path(out) as tmp:
         pd.DataFrame(rows, columns=["grain", "beta_deg", "f_N", "alpha_deg", "rms", "seconds"]).to_csv(tmp, index=False)
     emit({"grains": len(fits), "contacts": len(rows), "seconds_per_grain": float(np.mean([f.seconds for f in fits])),
-          "out": str(out)}, as_json, "invert")
+          "out": str(out), "units": {"seconds_per_grain": "s"}}, as_json, "invert")
 
 
 @app.command("closed-loop")
