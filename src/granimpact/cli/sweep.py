@@ -99,10 +99,13 @@ def register(app: typer.Typer) -> None:
         name: str = typer.Argument(..., help="Study: speeds (paper Fig. basic), restitution "
                                    "(Fig. 200x200_en0.9), friction (Fig. friction), "
                                    "propagation (Figs. M-prime-scaling, spacetime-plots, "
-                                   "vary-M; alpha = 1.4, front speed and participation)."),
+                                   "vary-M; alpha = 1.4, front speed and participation), "
+                                   "shapes (Figs. hzvsshape, photodrag, rotation: circles, ogives, "
+                                   "triangles; h0 vs I[C], B0, rotation growth rates)."),
         quick: bool = typer.Option(False, "--quick", help="Reduced version: small bed "
                                    "(40 x 24 d; 60 x 40 d for restitution), t_max 150-200 "
-                                   "tau_c, fewer speeds, one repeat."),
+                                   "tau_c, fewer speeds, one repeat; shapes: 40 x 24 d, three "
+                                   "shapes, three drops each)."),
         out: Optional[Path] = typer.Option(None, "--out", "-o", help="Study folder (default: "
                                            "reproduce/<name>[-quick]). Run again to resume."),
         repeats: Optional[int] = typer.Option(None, "--repeats", min=1, help="Drop positions "

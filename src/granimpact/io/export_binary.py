@@ -22,7 +22,8 @@ def write_gsd(path: Path, frames: Iterable[Frame]) -> list[Path]:
     by the box centre, stored in ``log/granimpact/origin``), typeid = kind with types grain,
     wall, intruder; diameter, mass, velocity, moment of inertia (0, 0, m r^2/2) and the
     angular momentum as HOOMD's conjugate quaternion (0, 0, 0, 2 I omega) for the identity
-    orientation (grain orientations are not stored in run files). The contact network is
+    orientation (grain orientations are not stored in run files); a shaped intruder's type
+    has a ``Polygon`` type shape and its own orientation quaternion. The contact network is
     the bond list (type ``contact``). Extra per-particle and per-bond arrays are log chunks:
     particles/omega, particles/fmag, particles/stress (N, 3), particles/id, bonds/fn,
     bonds/ft. GSD stores particle data in float32."""
@@ -49,6 +50,13 @@ def write_gsd(path: Path, frames: Iterable[Frame]) -> list[Path]:
             p.moment_inertia = np.column_stack([zeros, zeros, fr.inertia]).astype(np.float32)
             p.angmom = np.column_stack([zeros, zeros, zeros,
                                         2.0 * fr.inertia * fr.omega]).astype(np.float32)
+            if fr.shape is not None and fr.intruder >= 0:
+                # the intruder type drawn as its polygon, turned by its orientation quaternion
+                p.type_shapes = [{}, {}, {"type": "Polygon", "rounding_radius": fr.shape.rounding,
+                                          "vertices": fr.shape.vertices.tolist()}]
+                q = np.tile([1.0, 0.0, 0.0, 0.0], (fr.n, 1))
+                q[fr.intruder] = [np.cos(fr.theta / 2), 0.0, 0.0, np.sin(fr.theta / 2)]
+                p.orientation = q.astype(np.float32)
             b = g.bonds
             b.N = len(fr.bonds)
             b.types = ["contact"]

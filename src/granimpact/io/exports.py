@@ -15,6 +15,13 @@ force magnitudes on the body) [m d/tau_c^2] and the Love-Weber stress sxx, syy, 
 (compression positive) [m/tau_c^2, force per length]; and the box: x periodic in [0, L), y from
 the lowest to the highest body edge of the frame. The 2D bed lies in the z = 0 plane.
 
+A shaped (spheropolygon) intruder keeps its bounding radius as ``radius`` (the neighbour
+search's), and its frames carry its outline (`IntruderShape`): GSD writes it as a HOOMD
+``Polygon`` type shape (core vertices and rounding radius) with the intruder's orientation
+quaternion, extended XYZ as the comment keys ``intruder_theta`` and ``intruder_outline``
+(closed world outline x1 y1 x2 y2 ... in d), and `intruder_outline` gives it to the
+photoelastic renderer, which draws the polygon instead of a disk.
+
 Adding a format is one entry in `FORMATS`: a writer ``write(path, frames) -> list[Path]``
 taking an iterable of `Frame` objects.
 """
@@ -34,6 +41,48 @@ from ..errors import InputError
 from ..fileio import atomic_path
 
 KIND_NAMES = ("grain", "wall", "intruder")
+
+
+@dataclass(frozen=True)
+class IntruderShape:
+    """A shaped intruder's geometry in its body frame: core vertices (K, 2) [d],
+    counter-clockwise about the centre of mass, and the rounding radius [d]."""
+
+    vertices: np.ndarray
+    rounding: float
+
+    @classmethod
+    def of_run(cls, run: Run) -> "IntruderShape | None":
+        """The shape recorded in a run file's box (None for a disk intruder)."""
+        info = run.box.get("intruder_shape")
+        if not info or "vertices_xy" not in info:
+            return None
+        return cls(np.asarray(info["vertices_xy"], float), float(info.get("rounding", 0.0)))
+
+    def outline(self, centre, theta: float, per_arc: int = 8) -> np.ndarray:
+        """Closed outline (M, 2) in the world [d] at COM ``centre`` and orientation theta [rad]."""
+        from ..dem.spheropolygon import Spheropolygon
+
+        body = Spheropolygon.from_core(self.vertices, self.rounding)
+        return body.outline(theta, per_arc=per_arc) + np.asarray(centre, float)[None, :]
+
+
+def intruder_theta(run: Run, t: float) -> float:
+    """The intruder's orientation [rad] at time t [tau_c] (the series, interpolated)."""
+    s = run.series
+    if "theta" not in s:
+        return 0.0
+    return float(np.interp(t, s["t"].to_numpy(), s["theta"].to_numpy()))
+
+
+def intruder_outline(run: Run, snap, per_arc: int = 8) -> np.ndarray | None:
+    """World outline (M, 2) [d] of a run's shaped intruder in snapshot ``snap``, or None for a
+    disk intruder (or a snapshot without one)."""
+    shape = IntruderShape.of_run(run)
+    i = snap.intruder_index
+    if shape is None or i < 0:
+        return None
+    return shape.outline(snap.pos[i], intruder_theta(run, snap.t), per_arc)
 
 
 @dataclass
@@ -56,6 +105,18 @@ class Frame:
     ft: np.ndarray              # (M,) tangential force on the first body [m d/tau_c^2]
     box_lo: np.ndarray          # (2,) lower box corner [d]
     box_hi: np.ndarray          # (2,) upper box corner [d]
+    shape: IntruderShape | None = None  # a shaped intruder's geometry (None: a disk)
+    theta: float = 0.0          # the intruder's orientation [rad]
+
+    @property
+    def intruder(self) -> int:
+        idx = np.flatnonzero(self.kind == 2)
+        return int(idx[0]) if idx.size else -1
+
+    def outline(self) -> np.ndarray | None:
+        """The shaped intruder's world outline [d] (None for a disk)."""
+        i = self.intruder
+        return None if self.shape is None or i < 0 else self.shape.outline(self.pos[i], self.theta)
 
     @property
     def n(self) -> int:
@@ -71,7 +132,8 @@ class Frame:
         return 0.5 * self.mass * self.radius**2
 
     @classmethod
-    def from_snapshot(cls, index: int, snap) -> "Frame":
+    def from_snapshot(cls, index: int, snap, shape: IntruderShape | None = None,
+                      theta: float = 0.0) -> "Frame":
         c = snap.contacts
         y_lo = float(np.min(snap.pos[:, 1] - snap.radius))
         y_hi = float(np.max(snap.pos[:, 1] + snap.radius))
@@ -80,7 +142,7 @@ class Frame:
                    omega=snap.omega, fmag=snap.load, stress=snap.stress,
                    bonds=np.stack([c["i"], c["j"]], axis=1).astype(np.int64).reshape(-1, 2),
                    fn=c["fn"], ft=c["ft"], box_lo=np.array([0.0, y_lo]),
-                   box_hi=np.array([snap.width, y_hi]))
+                   box_hi=np.array([snap.width, y_hi]), shape=shape, theta=float(theta))
 
 
 Writer = Callable[[Path, Iterable[Frame]], list]
@@ -153,8 +215,11 @@ def parse_frames(frames, n: int) -> list[int]:
 
 def iter_frames(run: Run, indices: Sequence[int]):
     """Frames of the selected snapshots, read one at a time."""
+    shape = IntruderShape.of_run(run)
     for k in indices:
-        yield Frame.from_snapshot(k, run.snapshot(k))
+        snap = run.snapshot(k)
+        yield Frame.from_snapshot(k, snap, shape,
+                                  intruder_theta(run, snap.t) if shape is not None else 0.0)
 
 
 def _vec3(a2: np.ndarray) -> np.ndarray:
@@ -188,8 +253,13 @@ def write_extxyz(path: Path, frames: Iterable[Frame]) -> list[Path]:
         for fr in frames:
             (lx, ly), (x0, y0) = fr.box_hi - fr.box_lo, fr.box_lo
             fh.write(f"{fr.n}\n")
+            shaped = ""
+            if fr.shape is not None and fr.intruder >= 0:
+                xy = " ".join(_NUM % v for v in fr.outline().ravel())
+                shaped = f'intruder_theta={_f(fr.theta)} intruder_outline="{xy}" '
             fh.write(f'Lattice="{_f(lx)} 0 0 0 {_f(ly)} 0 0 0 1" Origin="{_f(x0)} {_f(y0)} -0.5" '
-                     f'pbc="T F F" Time={_f(fr.t)} Step={fr.step} Snapshot={fr.index} {props}\n')
+                     f'pbc="T F F" Time={_f(fr.t)} Step={fr.step} Snapshot={fr.index} {shaped}'
+                     f'{props}\n')
             table = _columns(fr)
             names = _kind_name(fr.kind)
             for i in range(fr.n):

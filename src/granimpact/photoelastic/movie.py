@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import InputError
 from ..fileio import atomic_path
 from ..units import UnitSystem
-from ._runs import load_run
+from ._runs import intruder_outline, load_run
 from .frames import Calibration, write_frame
 from .render import Optics, render_snapshot, view_for
 
@@ -73,7 +73,7 @@ def render_run(run_path: str | Path, out: str | Path | None, movie: str | Path |
         for n, k in enumerate(idx):
             snap = r.snapshot(int(k))
             t0 = time.perf_counter()
-            fr = render_snapshot(snap, units, optics, view, n)
+            fr = render_snapshot(snap, units, optics, view, n, outline=intruder_outline(r, snap))
             t_render += time.perf_counter() - t0
             if frames:
                 write_frame(out / "frames" / f"frame_{n:05d}.{fmt}", fr.image)

@@ -232,11 +232,43 @@ def lighting(view: View, optics: Optics) -> np.ndarray:
     return 1.0 + gx * (u[None, :] - 0.5) + gy * (v[:, None] - 0.5)
 
 
+def polygon_transmission(shape, x0, y0, pixel, outline) -> np.ndarray:
+    """Light transmission (1 - pixel coverage) of a dark convex polygon ``outline`` (M, 2,
+    closed, in m), anti-aliased over one pixel by the signed distance to its boundary."""
+    nr, nc = shape
+    trans = np.ones((nr, nc))
+    P = np.asarray(outline, float)
+    c_lo = max(int(math.floor((P[:, 0].min() - x0) / pixel)) - 1, 0)
+    c_hi = min(int(math.ceil((P[:, 0].max() - x0) / pixel)) + 1, nc - 1)
+    r_lo = max(int(math.floor((y0 - P[:, 1].max()) / pixel)) - 1, 0)
+    r_hi = min(int(math.ceil((y0 - P[:, 1].min()) / pixel)) + 1, nr - 1)
+    if c_lo > c_hi or r_lo > r_hi:
+        return trans
+    cx = x0 + (np.arange(c_lo, c_hi + 1) + 0.5) * pixel
+    cy = y0 - (np.arange(r_lo, r_hi + 1) + 0.5) * pixel
+    X, Y = np.meshgrid(cx, cy)
+    a, b = P[:-1], P[1:]
+    e = b - a
+    L2 = np.maximum(np.sum(e * e, axis=1), 1e-300)
+    dx, dy = X[..., None] - a[:, 0], Y[..., None] - a[:, 1]
+    u = np.clip((dx * e[:, 0] + dy * e[:, 1]) / L2, 0.0, 1.0)
+    dist = np.min(np.hypot(dx - u * e[:, 0], dy - u * e[:, 1]), axis=-1)
+    cross = e[:, 0] * dy - e[:, 1] * dx
+    ccw = np.sum(e[:, 0] * (a[:, 1] + b[:, 1])) < 0  # shoelace sign
+    inside = np.all(cross >= 0, axis=-1) if ccw else np.all(cross <= 0, axis=-1)
+    sd = np.where(inside, -dist, dist) / pixel
+    trans[r_lo:r_hi + 1, c_lo:c_hi + 1] = 1.0 - np.clip(0.5 - sd, 0.0, 1.0)
+    return trans
+
+
 def render_snapshot(snapshot, units: UnitSystem | None = None, optics: Optics | None = None,
-                    view: View | None = None, frame_index: int = 0) -> Rendered:
+                    view: View | None = None, frame_index: int = 0,
+                    outline: np.ndarray | None = None) -> Rendered:
     """A synthetic photoelastic image of one run-file snapshot (positions in d, forces in
     m d/tau_c^2, converted to SI with ``units``). Grains (kind 0) carry fringes; wall particles
-    (kind 1) and the intruder (kind 2) are dark."""
+    (kind 1) and the intruder (kind 2) are dark. ``outline``: a shaped intruder's closed world
+    outline (M, 2) in d (`granimpact.io.exports.intruder_outline`), drawn instead of the disk
+    of its bounding radius."""
     units = units or UnitSystem()
     optics = optics or Optics()
     view = view or view_for(snapshot, units)
@@ -244,9 +276,17 @@ def render_snapshot(snapshot, units: UnitSystem | None = None, optics: Optics | 
     rad = np.asarray(snapshot.radius, float)
     kind = np.asarray(snapshot.kind)
     gx, gy, grain = _copies(pos, rad, snapshot.width, view, units)
+    if outline is not None:  # the polygon replaces the intruder's disk
+        keep = kind[grain] != 2
+        gx, gy, grain = gx[keep], gy[keep], grain[keep]
     gr = rad[grain] * units.d
     dark = kind[grain] != 0
     owner, trans = _rasterise(view.shape, view.x0, view.y0, view.pixel, gx, gy, gr, dark)
+    if outline is not None:
+        poly = np.asarray(outline, float) * units.d
+        for shift in (-snapshot.width * units.d, 0.0, snapshot.width * units.d):
+            trans = trans * polygon_transmission(view.shape, view.x0, view.y0, view.pixel,
+                                                 poly + np.array([shift, 0.0]))
     start, px, py, fx, fy = grain_loads(snapshot, units)
     ds = delta_sigma_image(owner, view.x0, view.y0, view.pixel, gx, gy, grain.astype(np.int64),
                            start, px, py, fx, fy)

@@ -71,4 +71,4 @@ def reproduce(name: str, out: str | Path | None = None, **options) -> dict:
 
 
 def _load_all() -> None:
-    from . import impacts, photoelastic, propagation  # noqa: F401  (each registers its studies)
+    from . import impacts, photoelastic, propagation, shapes  # noqa: F401  (each registers its studies)
