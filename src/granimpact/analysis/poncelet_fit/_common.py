@@ -28,6 +28,20 @@ def _nanstd(x, axis=0):
     return np.where(n > 1, s, np.nan)
 
 
+#: Two impact speeds closer than this (relative) count as one: drops repeated at one speed (other
+#: positions, other beds) give a fit across speeds no leverage.
+SPEED_RTOL = 0.05
+
+
+def speed_levels(v, rtol: float = SPEED_RTOL) -> int:
+    """Number of distinct values among ``v`` (sorted; a new level starts where the gap to the
+    previous value exceeds ``rtol`` times its magnitude)."""
+    x = np.sort(np.abs(np.asarray(v, dtype=float)[np.isfinite(v)]))
+    if x.size == 0:
+        return 0
+    return 1 + int(np.sum(np.diff(x) > rtol * np.maximum(x[1:], 1e-300)))
+
+
 def _range_mask(z, fit_range):
     lo, hi = (fit_range or (None, None))
     m = np.ones(z.shape, bool)

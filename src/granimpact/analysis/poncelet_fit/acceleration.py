@@ -11,7 +11,7 @@ import numpy as np
 
 from ...errors import InputError
 from ..._util.fitting import bootstrap_weights, ols_line_errors, wls_lines
-from ._common import _nanstd, _new_figure, _range_mask
+from ._common import _nanstd, _new_figure, _range_mask, speed_levels
 from .data import Labelled, UNIT_LABELS
 from .smoothing import Smoothing, _common_range, prepare
 
@@ -125,7 +125,11 @@ def fit_acceleration(data, *, bins: Union[int, Sequence[float]] = 12, fit_range=
     c0, c1 = wls_lines(X, Y, np.ones((1, T)))
     c0, c1 = c0[0], c1[0]
     se0, se1, n = ols_line_errors(X, Y, c0, c1)
-    enough = n >= min_traj
+    # a bin reached only by drops of one impact speed (the deepest ones, typically) has no
+    # spread in v^2 beyond noise: its slope is noise, not h
+    v0 = np.array([d.v0 for d in ps.descents])
+    levels = np.array([speed_levels(v0[np.isfinite(X[:, j])]) for j in range(J)])
+    enough = (n >= min_traj) & (levels >= 2)
     c0[~enough] = np.nan
     c1[~enough] = np.nan
     f = m * (g - c0)

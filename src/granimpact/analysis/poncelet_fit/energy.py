@@ -11,7 +11,7 @@ import numpy as np
 
 from ...errors import InputError
 from ..._util.fitting import bootstrap_weights
-from ._common import _nanstd, _new_figure, _range_mask
+from ._common import _nanstd, _new_figure, _range_mask, speed_levels
 from .acceleration import _plot_fh
 from .data import Labelled, UNIT_LABELS
 from .smoothing import Smoothing, _common_range, prepare
@@ -97,7 +97,8 @@ def fit_energy(data, *, n_depths: int = 120, deriv_window: Optional[float] = Non
 
     Profiles: on ``n_depths`` depths, each window of width ``deriv_window`` (default 1/8 of the
     range) is fitted with K_i(z) = (S0 + S1 dz + S2 dz^2) K_ref,i + (Q0 + Q1 dz + Q2 dz^2) over
-    the trajectories that cover the whole window; then h = -(m/2) S1/S0 and
+    the trajectories that cover the whole window (at least ``min_traj`` of them, of two distinct
+    K_ref at least); then h = -(m/2) S1/S0 and
     f = m g - Q1 - (2h/m) Q0. Errors: bootstrap over trajectories (``n_boot`` resamples).
 
     (f0, k, b) over ``fit_range``: b from the slope of ln S(z) (ln S = const - (2b/m) z), then
@@ -156,7 +157,9 @@ def fit_energy(data, *, n_depths: int = 120, deriv_window: Optional[float] = Non
     for c in range(G):
         lo, hi = max(0, c - hw), min(G, c + hw + 1)
         use = np.all(covered[:, lo:hi], axis=1) & np.isfinite(Kref)
-        if use.sum() < min_traj:
+        # K = S K_ref + Q needs a spread of K_ref: drops of one speed only (the deepest
+        # depths, reached by the fastest drops) leave S and Q undetermined
+        if use.sum() < min_traj or speed_levels(Kref[use]) < 2:
             continue
         u = (zg[lo:hi] - zg[c]) / dz  # window coordinate in grid steps
         x = Kref[use] / scale
