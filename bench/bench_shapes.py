@@ -1,7 +1,8 @@
 """Per-step cost of shaped intruders against the disk on the default bed.
 
-The intruder (disk D = 10 d; triangle s = 1, W = 10 d, tail 3 d, tip radius 0.2 d; a 64-gon
-of the disk's area, rounding 0.05 d) is dropped at v0 = 0.7 d/tau_c on the default settled
+The intruder (disk D = 10 d; triangle s = 1, W = 10 d, tail 3 d, tip radius 0.2 d; the
+slender s = 3 triangle of the same width; a 64-gon of the disk's area, rounding 0.05 d; the
+shape study's ogive a/b = 2, W = 10 d, 128 vertices, rounding 0.1 d) is dropped at v0 = 0.7 d/tau_c on the default settled
 6000-grain bed; after `--warm` steps (it is then in the bed, with its contacts) the engine
 alone (`Simulation.run`, no writers) is timed over `--steps` steps, best of `--repeat`.
 Prints microseconds per step and the ratio to the disk.
@@ -34,9 +35,14 @@ def bodies(D: float) -> dict:
         R = 0.5 * (lo + hi)
         v = np.stack([R * np.cos(t), R * np.sin(t)], axis=1)
         lo, hi = (R, hi) if Spheropolygon.polygon(v, 0.05).area < area else (lo, R)
+    from granimpact.models.collisional.shapes import Ogive
+
     return {"disk": None,
             "triangle": Spheropolygon.triangle(1.0, D, tail=3.0, tip_radius=0.2),
-            "64-gon": Spheropolygon.polygon(v, 0.05, mass=D * D)}
+            "triangle s=3": Spheropolygon.triangle(3.0, D, tail=0.5, tip_radius=0.2),
+            "64-gon": Spheropolygon.polygon(v, 0.05, mass=D * D),
+            "ogive a/b=2": Spheropolygon.from_shape(Ogive(2.0, D, 1.0), 1.0, rounding=0.1,
+                                                    n_vertices=128, mass=D * D)}
 
 
 def per_step(cfg: ImpactConfig, bed, body, steps: int, warm: int, repeat: int,
@@ -82,7 +88,7 @@ def main() -> None:
         print(json.dumps(out))
     else:
         for k, v in out.items():
-            print(f"{k:10s} {v['us_per_step']:9.1f} us/step  x{v['ratio_to_disk']:.3f}  "
+            print(f"{k:13s} {v['us_per_step']:9.1f} us/step  x{v['ratio_to_disk']:.3f}  "
                   f"({v['shaped_contacts']} shaped contacts)")
 
 

@@ -105,7 +105,7 @@ def test_spec_sizes_and_meta():
     assert kinds["tilt"] == len(st.QUICK["slopes"]) * len(st.QUICK["tilt_x"])
     assert len(spec.jobs) == len(meta)
     full, fmeta = st.study_spec(quick=False)
-    assert len(full.jobs) == 12 * 15 + 6 * 3
+    assert len(full.jobs) == 12 * 12 + 6 * 3
     # the bed is at least twice as wide as the widest intruder (the 1.4 W circle)
     assert full.base.bed.width >= 2 * 1.4 * st.FULL["width"]
 

@@ -38,9 +38,10 @@ from . import shapes_checks as sc
 #: Full study: bed 80 x 40 d (3200 grains; the widest intruder, the 11.2 d circle, is 1/7 of
 #: it), W = 8 d, M = 64 m; quick: 40 x 24 d (960 grains), W = 6 d. t_max covers the descent
 #: (first stops come 25-50 tau_c after contact; the slender s = 3 nose sinks longer), which is
-#: all the fits use.
+#: all the fits use. v0 = 1.5 is too fast for k_n = 4000 at this mass (overlaps above half a
+#: grain diameter at the impact).
 FULL = dict(bed=(80.0, 40.0), width=8.0, mass=64.0, t_max=100.0,
-            v0=(0.3, 0.6, 0.9, 1.2, 1.5), x=(0.2, 0.5, 0.8),
+            v0=(0.3, 0.6, 0.9, 1.2), x=(0.2, 0.5, 0.8),
             circles=(0.8, 1.0, 1.4), ogives=(1.0, 2.0, 3.0),
             slopes=(0.0, 0.5, 1.0, 1.5, 2.0, 3.0), tilt_x=(0.3, 0.5, 0.7))
 QUICK = dict(bed=(40.0, 24.0), width=6.0, mass=36.0, t_max=60.0,
@@ -54,9 +55,10 @@ TIP_RADIUS, OGIVE_ROUNDING, OGIVE_VERTICES = 0.3, 0.1, 128
 #: Triangles share the area TRI_AREA W^2 (the s = 3 nose is 0.75 W^2); ogives the area of the
 #: a/b = 3 nose plus a tail of OGIVE_TAIL W.
 TRI_AREA, OGIVE_TAIL = 0.8, 0.1
-#: The Poncelet fits use depths from FIT_FROM nose lengths (capped at FIT_CAP W) on, where the
-#: intruder is engaged over its width (see docs/shapes.md: the fit's depth range).
-FIT_FROM, FIT_CAP = 0.5, 0.4
+#: The Poncelet fits use depths from FIT_FROM nose lengths (capped at FIT_CAP W, and at least
+#: FIT_MIN d: past the impact transient, which a flat nose has too) on, where the intruder is
+#: engaged over its width (see docs/shapes.md: the fit's depth range).
+FIT_FROM, FIT_CAP, FIT_MIN = 0.5, 0.4, 1.0
 
 
 @dataclass
@@ -139,7 +141,7 @@ def study_spec(quick: bool = False) -> tuple[SweepSpec, dict]:
 
 def fit_depth_from(case: ShapeCase, width: float) -> float:
     """First depth (d) the Poncelet fits use for this shape."""
-    return min(FIT_FROM * case.nose, FIT_CAP * width)
+    return max(min(FIT_FROM * case.nose, FIT_CAP * width), FIT_MIN)
 
 
 # -- analysis --------------------------------------------------------------------------------

@@ -117,7 +117,7 @@ def write_outputs(out: Path, study, spec, result, res, quick, wall_s, timing=())
 
 
 def _report(study, spec, result, res, quick, wall_s, timing) -> str:
-    from .shapes import (FIT_CAP, FIT_FROM, FULL, QUICK, TILT, TILT_V0, TIP_RADIUS, TRI_AREA,
+    from .shapes import (FIT_CAP, FIT_FROM, FIT_MIN, FULL, QUICK, TILT, TILT_V0, TIP_RADIUS, TRI_AREA,
                          cases, paper_critical_slopes)
 
     p = QUICK if quick else FULL
@@ -141,7 +141,8 @@ def _report(study, spec, result, res, quick, wall_s, timing) -> str:
          f"{', '.join(map(str, p['x']))} of the width ({len(p['v0']) * len(p['x'])} drops); "
          f"tilted triangles: θ0 = {TILT:g} rad, v0 = {TILT_V0:g}, x = "
          f"{', '.join(map(str, p['tilt_x']))}; t_max = {cfg.run.t_max:g} τ_c, dt = {cfg.run.dt:g} τ_c",
-         f"- Poncelet fits from the depth z_fit = min({FIT_FROM:g} x nose length, {FIT_CAP:g} W) "
+         f"- Poncelet fits from the depth z_fit = max(min({FIT_FROM:g} x nose length, {FIT_CAP:g} W), "
+         f"{FIT_MIN:g} d) "
          "down to the first stop (the same range for every method)",
          f"- runs: {len(res)} planned, {len(ok)} ok, "
          f"{int(res['status'].isin(['error', 'killed']).sum())} failed",

@@ -103,11 +103,19 @@ def _uniform(tr: Trajectory):
     return tu, res[0], res[1], res[2], dt, True
 
 
+#: The automatic filter width is 1/8 of the time from the impact to the first sample at
+#: AUTO_DEPTH_FRACTION of the deepest (raw) depth: the deceleration phase. Not to the deepest
+#: point itself: a DEM intruder that creeps on at f ~ m g reaches it only at the end of the
+#: record, and a window that long flattens the deceleration it should resolve.
+AUTO_DEPTH_FRACTION = 0.9
+
+
 def _auto_window(t, z):
-    """1/8 of the time from the (raw) impact to the (raw) deepest point."""
+    """1/8 of the time from the (raw) impact to the first (raw) depth of 0.9 z_max."""
     after = np.nonzero(z >= 0)[0]
     i0 = int(after[0]) if after.size else 0
-    i1 = i0 + int(np.argmax(z[i0:]))
+    zmax = float(np.max(z[i0:]))
+    i1 = i0 + int(np.argmax(z[i0:] >= AUTO_DEPTH_FRACTION * zmax))
     return max((t[i1] - t[i0]) / 8.0, 0.0)
 
 
