@@ -74,3 +74,14 @@ def test_polygon_coverage_is_its_area():
     assert trans2 == pytest.approx(trans)
     # a pixel at the centre is fully dark, one far away fully lit
     assert trans[100, 100] == 0.0 and trans[5, 5] == 1.0
+
+
+def test_outline_matches_the_engine_body():
+    """The exports' outline (io may not import the engine) is the engine body's outline."""
+    from granimpact.dem.spheropolygon import Spheropolygon
+
+    body = Spheropolygon.triangle(2.0, 8.0, tail=1.0, tip_radius=0.3)
+    shape = IntruderShape(body.vertices, body.rounding)
+    ours = shape.outline((3.0, -2.0), 0.7, per_arc=16)
+    ref = body.outline(0.7, per_arc=16) + [3.0, -2.0]
+    assert ours == pytest.approx(ref, abs=1e-12)

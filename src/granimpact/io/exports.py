@@ -28,6 +28,7 @@ taking an iterable of `Frame` objects.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,11 +61,28 @@ class IntruderShape:
         return cls(np.asarray(info["vertices_xy"], float), float(info.get("rounding", 0.0)))
 
     def outline(self, centre, theta: float, per_arc: int = 8) -> np.ndarray:
-        """Closed outline (M, 2) in the world [d] at COM ``centre`` and orientation theta [rad]."""
-        from ..dem.spheropolygon import Spheropolygon
-
-        body = Spheropolygon.from_core(self.vertices, self.rounding)
-        return body.outline(theta, per_arc=per_arc) + np.asarray(centre, float)[None, :]
+        """Closed outline (M, 2) in the world [d] at COM ``centre`` and orientation theta [rad]:
+        the core's edges offset by the rounding, joined by arcs round the vertices."""
+        v, r = np.asarray(self.vertices, float), float(self.rounding)
+        n = len(v)
+        if n >= 2:
+            e = np.roll(v, -1, axis=0) - v
+            nrm = np.stack([e[:, 1], -e[:, 0]], axis=1) / np.hypot(e[:, 0], e[:, 1])[:, None]
+        pts = []
+        for k in range(n):
+            if r > 0 and n == 1:
+                a = 2 * math.pi * np.linspace(0.0, 1.0, 4 * per_arc)
+            elif r > 0:  # the arc from the normal of edge k - 1 to that of edge k
+                a0 = math.atan2(nrm[k - 1, 1], nrm[k - 1, 0])
+                da = (math.atan2(nrm[k, 1], nrm[k, 0]) - a0) % (2 * math.pi)
+                a = a0 + da * np.linspace(0.0, 1.0, per_arc)
+            else:
+                pts.append(v[k][None, :])
+                continue
+            pts.append(v[k] + r * np.stack([np.cos(a), np.sin(a)], axis=1))
+        c, s = math.cos(theta), math.sin(theta)
+        out = np.concatenate(pts) @ np.array([[c, -s], [s, c]]).T + np.asarray(centre, float)
+        return np.vstack([out, out[:1]])
 
 
 def intruder_theta(run: Run, t: float) -> float:
