@@ -190,8 +190,8 @@ def check_rotation(rates: dict, s_c_meas: float, s_c_model: float) -> list[Check
     out = []
     if 0.0 in rates:
         r0 = rates[0.0]
-        out.append(Check("flat_stable", f"the flat nose (s = 0) is stable: ln|theta| grows by "
-                         f"less than {STABLE_MAX:g} per d", bool(np.isfinite(r0) and r0 < STABLE_MAX),
+        out.append(Check("flat_stable", f"the flat nose (s = 0) is stable: ln(theta/theta0) "
+                         f"grows by less than {STABLE_MAX:g} per d", bool(np.isfinite(r0) and r0 < STABLE_MAX),
                          f"growth rate {_f(r0, 3)} 1/d"))
     top = max(rates) if rates else None
     if top is not None and top > 0:

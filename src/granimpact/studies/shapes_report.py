@@ -189,7 +189,8 @@ def _report(study, spec, result, res, quick, wall_s, timing) -> str:
                      f"{_f(r.get('h_tip'))} |")
     if len(tri) and "rate" in tri:
         L += ["", "## Rotation", "",
-              f"Growth rate of ln|θ| with depth (to the first stop, |θ| <= {sc.THETA_FIT_MAX:g}), "
+              f"Growth rate of ln(θ/θ0) with depth from z_fit (to the first stop, while θ keeps "
+              f"its sign and |θ| <= {sc.THETA_FIT_MAX:g}; a restored tilt gives a negative rate), "
               "mean ± std over the tilted drops, beside the model's λ+ (constant-speed "
               f"approximation, B0 fitted above, tip drag h_inf = {_f(pred.get('h_inf'), 3)} m/d: "
               "the paper's h_inf/B0 scaled with the width). 'turned back': drops whose |θ| first "
