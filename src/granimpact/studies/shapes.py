@@ -277,11 +277,28 @@ def analyse(res: pd.DataFrame, meta: dict, sweep_dir: Path, quick: bool) -> dict
             table[col] = math.nan
     line = sc.fit_origin_line(table["I"], table["h_global"], table["h_global_err"])
     table["h_pred"] = line.slope * table["I"]
-    pred = model_predictions(cs, line.slope, quick)
-    out = {"table": table, "line": line, "pred": pred, "checks": []}
+    # the model adds a tip drag to pointed noses: the line through the shapes without one
+    blunt = table[~((table["family"] == "triangle") & (table["param"] > 0))]
+    line_blunt = sc.fit_origin_line(blunt["I"], blunt["h_global"], blunt["h_global_err"])
+    # the model's B0 is the one without tip drag: the blunt shapes' line when there is one
+    B0 = line_blunt.slope if line_blunt.n >= 2 and np.isfinite(line_blunt.slope) else line.slope
+    pred = model_predictions(cs, B0, quick)
+    pred["B0"] = B0
+    tri_rows = table["family"] == "triangle"
+    table.loc[tri_rows, "tip_excess"] = table.loc[tri_rows, "h_global"] - B0 * table.loc[tri_rows, "I"]
+    if "h_inf" in pred:
+        table.loc[tri_rows, "h_tip_model"] = TipDrag(h_inf=pred["h_inf"])(table.loc[tri_rows, "param"])
+    out = {"table": table, "line": line, "line_blunt": line_blunt, "pred": pred, "checks": []}
     checks = sc.check_fits(table)
     circ = table[table["family"] == "circle"].sort_values("param")
     checks += sc.check_line(line, list(zip(circ["param"], circ["h_global"])))
+    if line_blunt.n >= 2:
+        checks.append(Check(
+            "line_without_tip", f"circles, ogives and the flat nose (no tip drag in the model) lie "
+            f"on h0 = B0 I[C]: R^2 >= {sc.R2_MIN:g}",
+            bool(np.isfinite(line_blunt.r2) and line_blunt.r2 >= sc.R2_MIN),
+            f"B0 = {line_blunt.slope:.3f} ± {line_blunt.stderr:.3f} m/d², R² = {line_blunt.r2:.3f} "
+            f"over {line_blunt.n} shapes", informational=True))
     og = table[table["family"] == "ogive"].sort_values("param")
     if len(og) >= 2:
         m = og["h_global"].to_numpy() / og["h_global"].iloc[0]
@@ -347,7 +364,9 @@ class ShapeStudy:
                 "runs": len(res), "ok": int((res["status"] == "ok").sum()),
                 "failed": int(res["status"].isin(["error", "killed"]).sum()),
                 "bed_width": spec.base.bed.width, "B0": line.slope, "B0_err": line.stderr,
-                "R2": line.r2, "s_c_measured": result.get("s_c_measured", math.nan),
+                "R2": line.r2, "B0_no_tip": result["line_blunt"].slope,
+                "B0_no_tip_err": result["line_blunt"].stderr, "R2_no_tip": result["line_blunt"].r2,
+                "s_c_measured": result.get("s_c_measured", math.nan),
                 "s_c_model_tip": result["pred"].get("s_c_tip", math.nan),
                 "s_c_model_notip": result["pred"].get("s_c_notip", math.nan),
                 "shapes": _json_rows(result["table"]),

@@ -41,6 +41,11 @@ def plot_study(result: dict, res: pd.DataFrame, meta: dict, sweep_dir: Path, qui
         x = np.linspace(0, 1.05 * np.nanmax(t["I"]), 2)
         a.plot(x, line.slope * x, "k-", lw=1,
                label=f"h0 = B0 I, B0 = {line.slope:.2f} ± {line.stderr:.2f} m/d², R² = {line.r2:.2f}")
+    lb = result.get("line_blunt")
+    if lb is not None and np.isfinite(lb.slope):
+        x = np.linspace(0, 1.05 * np.nanmax(t["I"]), 2)
+        a.plot(x, lb.slope * x, "k--", lw=0.8,
+               label=f"circles, ogives, flat nose: B0 = {lb.slope:.2f} ± {lb.stderr:.2f}, R² = {lb.r2:.2f}")
     a.set_xlabel("I[C] of the collisional model [d]")
     a.set_ylabel("h0, DEM Poncelet fit (global) [m/d]")
     a.set_xlim(left=0)
@@ -79,7 +84,7 @@ def plot_study(result: dict, res: pd.DataFrame, meta: dict, sweep_dir: Path, qui
     c.legend(frameon=False, fontsize=7)
     if "rate" in tri:
         d.errorbar(tri["param"], tri["rate"], yerr=tri.get("rate_std"), fmt="o", color="k",
-                   label="DEM: d ln|θ|/dz", capsize=2)
+                   label="DEM: d ln(θ/θ0)/dz", capsize=2)
         for k, style in (("lambda_tip", "r--"), ("lambda_notip", "b:")):
             lam = pred.get(k, {})
             if lam:
@@ -110,6 +115,8 @@ def write_outputs(out: Path, study, spec, result, res, quick, wall_s, timing=())
     summary = out / "summary.json"
     write_text_atomic(summary, json.dumps({
         "B0": result["line"].slope, "B0_err": result["line"].stderr, "R2": result["line"].r2,
+        "B0_no_tip": result["line_blunt"].slope, "B0_no_tip_err": result["line_blunt"].stderr,
+        "R2_no_tip": result["line_blunt"].r2,
         "checks": [c.as_dict() for c in result["checks"]]}, indent=1, default=float))
     return {"figure_png": str(png), "figure_pdf": str(pdf), "table": str(table),
             "report": str(report), "summary_json": str(summary),
@@ -155,7 +162,10 @@ def _report(study, spec, result, res, quick, wall_s, timing) -> str:
           f"growth rate < {sc.STABLE_MAX:g} 1/d; critical slope within {sc.SC_TOL:g} of the model.",
           "", "## h0 against I[C]", "",
           f"Line through the origin (weighted by the fit errors): B0 = {_f(line.slope, 3)} ± "
-          f"{_f(line.stderr, 3)} m/d², R² = {_f(line.r2, 3)}.", "",
+          f"{_f(line.stderr, 3)} m/d², R² = {_f(line.r2, 3)}. Without the pointed triangles "
+          f"(the model gives them a tip drag on top of B0 I): B0 = "
+          f"{_f(result['line_blunt'].slope, 3)} ± {_f(result['line_blunt'].stderr, 3)} m/d², "
+          f"R² = {_f(result['line_blunt'].r2, 3)}.", "",
           "| shape | I[C] [d] | h0 (global) [m/d] | B0 I[C] [m/d] | f0 [m d/τ_c²] | z_fit [d] | mean z_max [d] |",
           "|---|---|---|---|---|---|---|"]
     for k, r in t.iterrows():
@@ -180,19 +190,25 @@ def _report(study, spec, result, res, quick, wall_s, timing) -> str:
         L += ["", "## Triangle side drag", "",
               "Drag of the two sides (flat nose: its bottom) from their vertical contact force "
               "F = c0 + c1 z + h_sides v² over the descents, beside 1/(1 + s²).", "",
-              "| s | h_sides [m/d] | h_sides / h_sides(0) | 1/(1+s²) | h_tip [m/d] |",
-              "|---|---|---|---|---|"]
+              "h_tip region: the rounded tip's own contact force. Tip excess: h0 − B0 I[C] with "
+              f"the B0 of the model ({_f(pred.get('B0'), 3)} m/d², the blunt shapes' line), beside "
+              "the model's tip drag h_inf (1 − e^(−2s)) with h_inf scaled as above.", "",
+              "| s | h_sides [m/d] | h_sides / h_sides(0) | 1/(1+s²) | h_tip region [m/d] "
+              "| tip excess [m/d] | model tip drag [m/d] |",
+              "|---|---|---|---|---|---|---|"]
         h0 = tri["h_sides"].iloc[0]
         for _, r in tri.iterrows():
             L.append(f"| {r['param']:g} | {_f(r['h_sides'])} ± {_f(r['h_sides_err'])} | "
                      f"{_f(r['h_sides'] / h0, 3)} | {_f(1 / (1 + r['param'] ** 2), 3)} | "
-                     f"{_f(r.get('h_tip'))} |")
+                     f"{_f(r.get('h_tip'))} | {_f(r.get('tip_excess'))} | "
+                     f"{_f(r.get('h_tip_model'))} |")
     if len(tri) and "rate" in tri:
         L += ["", "## Rotation", "",
               f"Growth rate of ln(θ/θ0) with depth from z_fit (to the first stop, while θ keeps "
               f"its sign and |θ| <= {sc.THETA_FIT_MAX:g}; a restored tilt gives a negative rate), "
               "mean ± std over the tilted drops, beside the model's λ+ (constant-speed "
-              f"approximation, B0 fitted above, tip drag h_inf = {_f(pred.get('h_inf'), 3)} m/d: "
+              f"approximation, B0 = {_f(pred.get('B0'), 3)} m/d² of the blunt shapes, tip drag "
+              f"h_inf = {_f(pred.get('h_inf'), 3)} m/d: "
               "the paper's h_inf/B0 scaled with the width). 'turned back': drops whose |θ| first "
               "fell below 0.9 θ0 in the top 2 d.", "",
               "| s | DEM rate [1/d] | λ+ with tip [1/d] | λ+ without tip [1/d] | turned back |",
