@@ -4,7 +4,8 @@ The intruder (disk D = 10 d; triangle s = 1, W = 10 d, tail 3 d, tip radius 0.2 
 slender s = 3 triangle of the same width; a 64-gon of the disk's area, rounding 0.05 d; the
 shape study's ogive a/b = 2, W = 10 d, 128 vertices, rounding 0.1 d) is dropped at v0 = 0.7 d/tau_c on the default settled
 6000-grain bed; after `--warm` steps (it is then in the bed, with its contacts) the engine
-alone (`Simulation.run`, no writers) is timed over `--steps` steps, best of `--repeat`.
+alone (`Simulation.run`, no writers) is timed over `--steps` steps, best of `--repeat`
+(the repeats go round the shapes, so that a drifting machine load hits all of them alike).
 Prints microseconds per step and the ratio to the disk.
 
     PYTHONPATH=src NUMBA_NUM_THREADS=1 python bench/bench_shapes.py [--steps 1000] [--json]
@@ -79,9 +80,14 @@ def main() -> None:
     cfg = ImpactConfig()
     bed = prepare_bed(cfg, cache_dir=a.cache, threads=a.threads)
     out = {}
-    for name, body in bodies(cfg.intruder.diameter).items():
-        t, pairs = per_step(cfg, bed, body, a.steps, a.warm, a.repeat, a.threads)
-        out[name] = {"us_per_step": 1e6 * t, "shaped_contacts": pairs}
+    shapes = bodies(cfg.intruder.diameter)
+    # repeats round-robin over the shapes, best of each: on a shared machine the load drifts,
+    # and timing one shape after the other would put the drift into the ratios
+    for _ in range(a.repeat):
+        for name, body in shapes.items():
+            t, pairs = per_step(cfg, bed, body, a.steps, a.warm, 1, a.threads)
+            if name not in out or 1e6 * t < out[name]["us_per_step"]:
+                out[name] = {"us_per_step": 1e6 * t, "shaped_contacts": pairs}
     for v in out.values():
         v["ratio_to_disk"] = v["us_per_step"] / out["disk"]["us_per_step"]
     if a.json:

@@ -32,7 +32,8 @@ def test_reproduce_shapes_quick(tmp_path):
             "flat_stable", "pointed_unstable"} <= names
     report = open(js["report"]).read()
     for c in js["checks"]:
-        assert (("**PASS**" if c["passed"] else "**FAIL**") + f" `{c['name']}`") in report
+        info = " (informational)" if c["informational"] else ""
+        assert (("**PASS**" if c["passed"] else "**FAIL**") + f"{info} `{c['name']}`") in report
     t = pd.read_csv(js["table"], index_col="shape")
     # the drag is positive, and a flat nose of the same width and mass drags more than a
     # slope-2 nose: on the whole body (Poncelet h) and on the sides (1/(1 + s^2) predicts 5x)
