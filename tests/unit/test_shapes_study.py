@@ -51,7 +51,7 @@ def test_critical_slope_interpolation():
     assert sc.critical_slope_from(s, [-0.1, -0.02, 0.06, 0.2]) == pytest.approx(0.625)
     # the last crossing counts (the rate must stay above the threshold)
     assert sc.critical_slope_from(s, [-0.1, 0.05, -0.01, 0.2]) == pytest.approx(1 + 0.5 * 0.01 / 0.21)
-    assert sc.critical_slope_from(s, [0.1, 0.2, 0.3, 0.4]) != sc.critical_slope_from(s, [0.1, 0.2, 0.3, 0.4])
+    assert math.isnan(sc.critical_slope_from(s, [0.1, 0.2, 0.3, 0.4]))  # never stable
     assert math.isnan(sc.critical_slope_from(s, [-1, -1, -1, -1]))
     assert sc.critical_slope_from(s[::-1], [0.2, 0.06, -0.02, -0.1]) == pytest.approx(0.625)
     assert sc.critical_slope_from(s, [0.0, 0.01, 0.03, 0.05], threshold=0.02) == pytest.approx(0.75)
