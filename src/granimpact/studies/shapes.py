@@ -275,7 +275,20 @@ def analyse(res: pd.DataFrame, meta: dict, sweep_dir: Path, quick: bool) -> dict
     for col in ("h_global", "h_global_err", "h_acceleration", "h_energy"):
         if col not in table:
             table[col] = math.nan
-    line = sc.fit_origin_line(table["I"], table["h_global"], table["h_global_err"])
+    # The collisional model's I[C] of a triangle counts its sides only (the tip's drag is a
+    # separate term), so the line takes the triangles' side drag, measured from the sides'
+    # own contact force; circles, ogives and the flat nose take their total h0. The side
+    # regression's error treats correlated samples as independent, so each side drag carries
+    # at least the relative error of its shape's global fit.
+    pointed = (table["family"] == "triangle") & (table["param"] > 0)
+    table["h_line"], table["h_line_err"] = table["h_global"], table["h_global_err"]
+    if "h_sides" in table:
+        use = pointed & np.isfinite(table["h_sides"])
+        rel = np.fmax(table["h_sides_err"] / table["h_sides"], table["h_global_err"] / table["h_global"])
+        table.loc[use, "h_line"] = table.loc[use, "h_sides"]
+        table.loc[use, "h_line_err"] = (table["h_sides"] * rel)[use]
+    line = sc.fit_origin_line(table["I"], table["h_line"], table["h_line_err"])
+    line_total = sc.fit_origin_line(table["I"], table["h_global"], table["h_global_err"])
     table["h_pred"] = line.slope * table["I"]
     # the model adds a tip drag to pointed noses: the line through the shapes without one
     blunt = table[~((table["family"] == "triangle") & (table["param"] > 0))]
@@ -288,10 +301,18 @@ def analyse(res: pd.DataFrame, meta: dict, sweep_dir: Path, quick: bool) -> dict
     table.loc[tri_rows, "tip_excess"] = table.loc[tri_rows, "h_global"] - B0 * table.loc[tri_rows, "I"]
     if "h_inf" in pred:
         table.loc[tri_rows, "h_tip_model"] = TipDrag(h_inf=pred["h_inf"])(table.loc[tri_rows, "param"])
-    out = {"table": table, "line": line, "line_blunt": line_blunt, "pred": pred, "checks": []}
+    out = {"table": table, "line": line, "line_blunt": line_blunt, "line_total": line_total,
+           "pred": pred, "checks": []}
     checks = sc.check_fits(table)
     circ = table[table["family"] == "circle"].sort_values("param")
     checks += sc.check_line(line, list(zip(circ["param"], circ["h_global"])))
+    checks.append(Check(
+        "line_total_drag", f"every shape's total h0 (pointed triangles with their tip drag) on "
+        f"one line through the origin: R^2 >= {sc.R2_MIN:g}",
+        bool(np.isfinite(line_total.r2) and line_total.r2 >= sc.R2_MIN),
+        f"B0 = {line_total.slope:.3f} ± {line_total.stderr:.3f} m/d², R² = {line_total.r2:.3f} "
+        f"over {line_total.n} shapes (the model expects the tip drag above the line)",
+        informational=True))
     if line_blunt.n >= 2:
         checks.append(Check(
             "line_without_tip", f"circles, ogives and the flat nose (no tip drag in the model) lie "

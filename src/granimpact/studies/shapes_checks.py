@@ -160,7 +160,8 @@ def check_fits(table) -> list[Check]:
 
 def check_line(line: OriginLine, circles) -> list[Check]:
     """``circles``: (D, h0) pairs in increasing D."""
-    out = [Check("line_through_origin", f"h0 = B0 I[C] through the origin: R^2 >= {R2_MIN:g}",
+    out = [Check("line_through_origin", f"h0 = B0 I[C] through the origin for circles, ogives "
+                 f"and triangles (sides only): R^2 >= {R2_MIN:g}",
                  bool(np.isfinite(line.r2) and line.r2 >= R2_MIN),
                  f"B0 = {_f(line.slope, 3)} ± {_f(line.stderr, 3)} m/d², R² = {_f(line.r2, 3)} "
                  f"over {line.n} shapes")]

@@ -31,12 +31,18 @@ def plot_study(result: dict, res: pd.DataFrame, meta: dict, sweep_dir: Path, qui
     t, line, pred = result["table"], result["line"], result["pred"]
     fig = new_figure(figsize=(11.0, 8.0))
     (a, b), (c, d) = fig.subplots(2, 2)
+    hl = "h_line" if "h_line" in t else "h_global"
     for fam, g in t.groupby("family"):
-        a.errorbar(g["I"], g["h_global"], yerr=g["h_global_err"], fmt="o",
-                   color=_COLORS.get(fam), label=fam, capsize=2)
+        a.errorbar(g["I"], g[hl], yerr=g[f"{hl}_err"], fmt="o",
+                   color=_COLORS.get(fam), label=fam + (" (sides)" if fam == "triangle" else ""),
+                   capsize=2)
         for k, r in g.iterrows():
-            a.annotate(f"{r['param']:g}", (r["I"], r["h_global"]), fontsize=7,
+            a.annotate(f"{r['param']:g}", (r["I"], r[hl]), fontsize=7,
                        xytext=(3, 3), textcoords="offset points")
+        if fam == "triangle":  # total drag of the pointed ones: the tip's share on top
+            pt = g[g["param"] > 0]
+            a.plot(pt["I"], pt["h_global"], "^", mfc="none", color=_COLORS.get(fam), ms=5,
+                   label="triangle (total, with tip)")
     if np.isfinite(line.slope):
         x = np.linspace(0, 1.05 * np.nanmax(t["I"]), 2)
         a.plot(x, line.slope * x, "k-", lw=1,
@@ -161,16 +167,21 @@ def _report(study, spec, result, res, quick, wall_s, timing) -> str:
           f"standard errors; R² >= {sc.R2_MIN:g}; ratios within {sc.RATIO_TOL:g}; stable when the "
           f"growth rate < {sc.STABLE_MAX:g} 1/d; critical slope within {sc.SC_TOL:g} of the model.",
           "", "## h0 against I[C]", "",
-          f"Line through the origin (weighted by the fit errors): B0 = {_f(line.slope, 3)} ± "
-          f"{_f(line.stderr, 3)} m/d², R² = {_f(line.r2, 3)}. Without the pointed triangles "
-          f"(the model gives them a tip drag on top of B0 I): B0 = "
-          f"{_f(result['line_blunt'].slope, 3)} ± {_f(result['line_blunt'].stderr, 3)} m/d², "
-          f"R² = {_f(result['line_blunt'].r2, 3)}.", "",
-          "| shape | I[C] [d] | h0 (global) [m/d] | B0 I[C] [m/d] | f0 [m d/τ_c²] | z_fit [d] | mean z_max [d] |",
-          "|---|---|---|---|---|---|---|"]
+          f"Line through the origin (weighted by the fit errors) of h0 for circles, ogives and "
+          f"the flat nose and of the side drag for the pointed triangles (their I[C] counts the "
+          f"sides; the tip drag is a separate term): B0 = {_f(line.slope, 3)} ± "
+          f"{_f(line.stderr, 3)} m/d², R² = {_f(line.r2, 3)}. Circles, ogives and the flat nose "
+          f"alone: B0 = {_f(result['line_blunt'].slope, 3)} ± "
+          f"{_f(result['line_blunt'].stderr, 3)} m/d², R² = {_f(result['line_blunt'].r2, 3)}. "
+          + (f"Every shape's total h0 (tips included): B0 = {_f(result['line_total'].slope, 3)} ± "
+             f"{_f(result['line_total'].stderr, 3)} m/d², R² = {_f(result['line_total'].r2, 3)}."
+             if "line_total" in result else ""), "",
+          "| shape | I[C] [d] | h0 (global) [m/d] | h on the line [m/d] | B0 I[C] [m/d] | f0 [m d/τ_c²] | z_fit [d] | mean z_max [d] |",
+          "|---|---|---|---|---|---|---|---|"]
     for k, r in t.iterrows():
         L.append(f"| {r['label']} | {_f(r['I'], 3)} | {_f(r['h_global'])} ± "
-                 f"{_f(r['h_global_err'])} | {_f(r['h_pred'])} | {_f(r.get('f0_global'))} | "
+                 f"{_f(r['h_global_err'])} | {_f(r.get('h_line'))} ± {_f(r.get('h_line_err'))} | "
+                 f"{_f(r['h_pred'])} | {_f(r.get('f0_global'))} | "
                  f"{_f(r['fit_from'])} | {_f(r['z_max_mean'])} |")
     L += ["", "## h per fit method", "",
           "| shape | global | a–v² | energy | stop depth | f0 global | f0 a–v² | f0 energy |",
