@@ -28,6 +28,8 @@ from ._util.provenance import ENGINE_VERSION
 #: revision of the gravity relaxation of beds with bed.gravity_after < 1 (part of their cache
 #: key, so that a changed relaxation never reuses old beds)
 PRELOAD_REVISION = 2
+#: revision of the 'compact' bed preparation (dem.packing; part of its beds' cache key)
+COMPACT_REVISION = 3
 
 
 def _integer(v):
@@ -143,6 +145,10 @@ class ContactConfig(_Strict):
         return self.model_copy(update=upd)
 
 
+#: bed fields that only the 'compact' preparation reads (left out of the key of 'settle' beds)
+COMPACT_FIELDS = ("method", "compact_dt")
+
+
 class BedConfig(_Strict):
     """Geometry and preparation of the grain bed (lengths in d)."""
 
@@ -184,6 +190,21 @@ class BedConfig(_Strict):
         100.0, gt=0.0, le=10000.0,
         description="time over which gravity is lowered to gravity_after, in tau_c, in (0, 1e4]",
     )
+    method: Literal["settle", "compact"] = Field(
+        "settle",
+        description="bed preparation: 'settle' (random placement, slow settling under drag "
+        "settle_drag) or 'compact' (dense geometric packing in O(N), free fall, near-critical "
+        "drag; see docs/beds.md)",
+    )
+    compact_dt: Float = Field(
+        0.05, gt=0.0, le=0.1,
+        description="time step of the frictionless phases of method 'compact', in tau_c, in (0, 0.1]",
+    )
+
+    def stored(self) -> dict:
+        """The fields a bed depends on (its cache key and bed file): the compact method's
+        fields only for method 'compact', so that settled beds keep their keys and files."""
+        return self.model_dump(exclude=set(COMPACT_FIELDS) if self.method == "settle" else None)
 
     @model_validator(mode="after")
     def _fits(self):
@@ -338,10 +359,15 @@ class ImpactConfig(_Strict):
         contact = self.contact.model_dump(exclude={"intruder"})
         # the gravity fields enter only when used, so that default beds keep their keys
         plain = {"gravity_after", "gravity_ramp"} if self.bed.gravity_after == 1.0 else None
-        key = {"bed": self.bed.model_dump(exclude=plain), "contact": contact,
+        bed = self.bed.stored()
+        for k in plain or ():
+            bed.pop(k)
+        key = {"bed": bed, "contact": contact,
                "dt": self.run.dt, "skin": self.run.skin, "engine": ENGINE_VERSION}
         if plain is None:  # relaxed beds: the revision of the relaxation (dem.preload)
             key["preload"] = PRELOAD_REVISION
+        if self.bed.method == "compact":
+            key["compact"] = COMPACT_REVISION
         return config_hash(key)
 
     @property

@@ -15,7 +15,9 @@ import numpy as np
 import pytest
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-BASE = dict(bed=dict(n=300, width=20.0, height=20.0, settle_ke=1e-6, relax_time=20.0),
+#: the stored files' beds were made by the settle method (pinned: it is not the only one)
+BASE = dict(bed=dict(n=300, width=20.0, height=20.0, settle_ke=1e-6, relax_time=20.0,
+                     method="settle"),
             intruder=dict(diameter=4.0),
             run=dict(t_max=30.0, threads=1, snapshot_every=10.0))
 #: the contact conventions the stored files were made with (the defaults then)

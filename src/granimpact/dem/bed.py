@@ -45,14 +45,15 @@ class Bed:
     def save(self, path: str | Path) -> Path:
         st = self.state
         return write_bed(path, {k: getattr(st, k) for k in BED_ARRAYS}, st.width,
-                         self.config.model_dump(), self.contact.model_dump(), self.stats, self.key,
+                         self.config.stored(), self.contact.model_dump(), self.stats, self.key,
                          self.history)
 
     @classmethod
     def load(cls, path: str | Path) -> "Bed":
         d = read_bed(path)
         state = State(width=d["width"], **d["arrays"])
-        return cls(state, BedConfig.model_validate(d["bed_config"]),
+        # a settled bed's file has no method field (`BedConfig.stored`)
+        return cls(state, BedConfig.model_validate({"method": "settle", **d["bed_config"]}),
                    ContactConfig.model_validate(d["contact_config"]), d["stats"], d["key"],
                    d["history"])
 
@@ -177,6 +178,15 @@ def settle(state: State, bed: BedConfig, contact: ContactConfig, dt: float = 0.0
             "settled": bool(ke_drag < bed.settle_ke)}
 
 
+def _frictionless(bed: BedConfig, contact: ContactConfig) -> ContactConfig:
+    """The contact of the drag phase: every pair kind with friction ``bed.settle_mu``."""
+    if bed.settle_mu is None:
+        return contact
+    return contact.model_copy(update={
+        k: contact.pair(k).model_copy(update={"mu": bed.settle_mu})
+        for k in ("grain", "wall", "intruder")})
+
+
 def _ke_per_grain(state, grains, ng) -> float:
     v2 = np.sum(state.vel[grains] ** 2, axis=1)
     return float(0.5 * np.sum(state.mass[grains] * v2) / ng)
@@ -246,10 +256,17 @@ def prepare_bed(cfg: ImpactConfig, cache_dir: str | Path | None = None, threads:
         if use_cache:
             bed.save(path)
         return bed
-    state = initial_state(cfg.bed)
     history: dict = {}
-    log = settle(state, cfg.bed, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin,
-                 threads=threads or cfg.run.threads, progress=progress, history_out=history)
+    if cfg.bed.method == "compact":
+        from .packing import compacted_state
+
+        state, log = compacted_state(cfg.bed, cfg.contact, skin=cfg.run.skin,
+                                     threads=threads or cfg.run.threads, progress=progress,
+                                     history_out=history)
+    else:
+        state = initial_state(cfg.bed)
+        log = settle(state, cfg.bed, cfg.contact, dt=cfg.run.dt, skin=cfg.run.skin,
+                     threads=threads or cfg.run.threads, progress=progress, history_out=history)
     state.vel[:] = 0.0  # the bed starts at rest; residual motion is reported in the stats
     state.omega[:] = 0.0
     state.time = 0.0
@@ -257,6 +274,10 @@ def prepare_bed(cfg: ImpactConfig, cache_dir: str | Path | None = None, threads:
                      threads=threads or cfg.run.threads, history=history)
     stats = bed_statistics(state, sim.contacts(), cfg.bed.wall_diameter)
     stats.update(log)
+    if cfg.bed.method == "compact":  # at rest: the bottom wall carries the weight
+        from .preload import wall_load_ratio
+
+        stats["wall_load_ratio"] = wall_load_ratio(sim)
     bed = Bed(state, cfg.bed, cfg.contact, stats, key, history)
     if use_cache:
         try:
@@ -296,7 +317,7 @@ def _cached_bed(path: Path, cfg: ImpactConfig, key: str) -> Bed | None:
     try:
         d = read_bed(path)
         walls = len(wall_rows(cfg.bed)[0])
-        validate_bed(d, key, cfg.bed.model_dump(), cfg.contact.model_dump(), cfg.bed.n, walls)
+        validate_bed(d, key, cfg.bed.stored(), cfg.contact.model_dump(), cfg.bed.n, walls)
         bed = Bed.load(path)
     except (InputError, OSError, ValueError, KeyError, TypeError, RuntimeError) as exc:
         warnings.warn(f"bed cache entry {path} rejected ({exc}); rebuilding", RuntimeWarning,

@@ -1,0 +1,67 @@
+"""The 'compact' bed preparation: a bed at rest with the settle method's statistics."""
+
+import numpy as np
+import pytest
+
+from granimpact.config import ImpactConfig, apply_params
+from granimpact.dem.bed import Bed, bed_path, prepare_bed
+
+
+def _cfg(method, n, width, height, **extra):
+    return apply_params(ImpactConfig(), {"bed.n": n, "bed.width": width, "bed.height": height,
+                                         "bed.method": method, **extra})
+
+
+def test_compact_bed_at_rest_and_cached(tmp_path):
+    cfg = _cfg("compact", 300, 20.0, 20.0)
+    bed = prepare_bed(cfg, cache_dir=tmp_path, threads=1)
+    s = bed.stats
+    # at rest: the floor carries the weight (3 %, the preload's criterion) and the residual
+    # kinetic energy is below the method's bound (100 x settle_ke)
+    assert abs(s["wall_load_ratio"] - 1.0) < 0.03
+    assert s["settled"] and s["ke_final"] < 100 * cfg.bed.settle_ke
+    # a frictionless pile of these disks packs to 0.84-0.86 in the bulk; a 20 d wide bed's
+    # slab holds ~150 grains, whose boundary cells move the estimate by ~0.02
+    assert 0.82 < s["packing_fraction"] < 0.88
+    # mass balance: the surface sits where the grains' area at that packing puts it, to
+    # within a grain (the surface layer is looser than the bulk)
+    g = bed.state.kind == 0
+    area = float(np.sum(np.pi * bed.state.radius[g] ** 2))
+    assert abs(s["surface_height"] - (0.5 + area / (s["packing_fraction"] * 20.0))) < 1.0
+    assert s["coordination"] > 3.0  # a jammed frictionless packing: ~4 contacts per grain
+    assert np.all(bed.state.vel == 0)
+    again = prepare_bed(cfg, cache_dir=tmp_path, threads=1)
+    assert again.cached and again.config.method == "compact"
+    np.testing.assert_array_equal(again.state.pos, bed.state.pos)
+    # the settle bed of the same fields is another cache entry
+    assert bed_path(tmp_path, _cfg("settle", 300, 20.0, 20.0).bed_key()) != bed_path(
+        tmp_path, cfg.bed_key())
+
+
+def test_compact_bed_deterministic(tmp_path):
+    cfg = _cfg("compact", 300, 20.0, 20.0)
+    a = prepare_bed(cfg, use_cache=False, threads=1)
+    b = prepare_bed(cfg, use_cache=False, threads=2)  # the same for any thread count
+    np.testing.assert_array_equal(a.state.pos, b.state.pos)
+
+
+def test_settle_bed_file_loads_as_settle(tmp_path):
+    """A settle bed's file has no method field (as before); it loads as method 'settle'."""
+    cfg = _cfg("compact", 300, 20.0, 20.0, **{"bed.relax_time": 5.0})
+    bed = prepare_bed(cfg, use_cache=False, threads=1)
+    bed.config = bed.config.model_copy(update={"method": "settle"})
+    path = bed.save(tmp_path / "b.h5")
+    assert Bed.load(path).config.method == "settle"
+
+
+@pytest.mark.slow
+def test_compact_matches_settle_statistics(tmp_path):
+    """Both methods on the same 1500-grain bed (50 x 30 d): the settle bed is the reference.
+    Tolerances: two independent packings of ~1000 bulk grains differ by ~0.005 in packing
+    fraction and ~0.1 in coordination; the surface by a fraction of a grain."""
+    new = prepare_bed(_cfg("compact", 1500, 50.0, 30.0), cache_dir=tmp_path, threads=0).stats
+    old = prepare_bed(_cfg("settle", 1500, 50.0, 30.0), cache_dir=tmp_path, threads=0).stats
+    assert abs(new["packing_fraction"] - old["packing_fraction"]) < 0.01
+    assert abs(new["surface_height"] - old["surface_height"]) < 0.5
+    assert abs(new["coordination"] - old["coordination"]) < 0.2
+    assert new["steps"] < old["steps"] / 3
