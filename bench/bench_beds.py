@@ -5,8 +5,8 @@ and its preparation time, integration steps, particle-steps and statistics (surf
 bulk packing fraction, coordination, rattlers, kinetic energy per grain at the end, the
 bottom wall's load over the weight) are printed. With ``--impacts`` the v0 = 0.7 impact
 (model 2, D = 10 d, 150 tau_c after contact) is dropped at three positions (x = 0.3, 0.5, 0.7 of the width) on the
-default bed of each method and z_max, the first stop time t_stop and the rest depth z_rest
-are given as mean +- standard deviation per method.
+default bed of each method and z_max, the first stop time t_stop (first zero of v_z)
+and the depth at that stop z_stop are given as mean +- standard deviation per method.
 
 Beds: ``6k`` the default (6000 grains, 100 x 60 d), ``40k`` the restitution study's
 (40,200 grains, 200 x 200 d), ``1m`` 10^6 grains in a 16,667 d wide, 60 d placement region.
@@ -77,7 +77,7 @@ def _child_impacts(method: str, threads: int, cache: str) -> list[dict]:
         c.run.checkpoint_every = 1e9
         s = run_impact(c, out=None, bed=bed, threads=threads).summary
         rows.append({"method": method, "x": x, "z_max": s["z_max"], "t_stop": s["t_stop"],
-                     "z_rest": s["z_rest"], "t_at_z_max": s["t_at_z_max"]})
+                     "z_stop": s.get("z_stop", math.nan), "t_at_z_max": s["t_at_z_max"]})
     return rows
 
 
@@ -116,14 +116,15 @@ def tables(prep: list[dict], drops: list[dict]) -> str:
                          f"{r['coordination']:.3f} | {r['rattler_fraction']:.3f} | "
                          f"{r['ke_final']:.1e} | {r['wall_load_ratio']:.3f} |")
     if drops:
-        lines += ["", "| method | drops (x / L) | z_max (d) | t_stop (tau_c) | z_rest (d) |",
+        lines += ["", "| method | drops (x / L) | z_max (d, to 150 tau_c) | t_stop (tau_c) "
+                  "| z_stop (d) |",
                   "|---|---|---|---|---|"]
         for m in dict.fromkeys(r["method"] for r in drops):
             rs = [r for r in drops if r["method"] == m]
             lines.append(f"| {m} | {', '.join(str(r['x']) for r in rs)} | "
                          f"{mean_sd([r['z_max'] for r in rs])} | "
                          f"{mean_sd([r['t_stop'] for r in rs])} | "
-                         f"{mean_sd([r['z_rest'] for r in rs])} |")
+                         f"{mean_sd([r.get('z_stop', math.nan) for r in rs])} |")
     return "\n".join(lines)
 
 

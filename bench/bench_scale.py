@@ -6,8 +6,10 @@ copies are a bed of width 100 k d that is at rest with the same contacts and sta
 no preparation cost. The impact is the same for every size (a fixed intruder: D = 10 d,
 v0 = 0.7 d/tau_c, dropped at the middle), so the cost measured is that of a bed k times as
 wide. Each size and thread count runs in its own child process (so that its peak resident
-memory, ru_maxrss, is its own) for ``--steps`` steps, with no snapshots; a 6000-grain warm-up
-run of a few steps loads the compiled kernels first.
+memory, ru_maxrss, is its own) for ``--steps`` steps, with no snapshots (small beds repeat
+the run up to 2e7 particle-steps); a 6000-grain warm-up run of a few steps loads the compiled
+kernels first. The cost is given as wall-clock particle-steps/s and as CPU time (all
+threads) per particle-step, the measure that survives a loaded machine.
 
     python bench/bench_scale.py                      # 6k, 40k, 160k, 640k on 1 and 2 threads
     python bench/bench_scale.py --sizes 6k 1m --threads 1 --steps 200
@@ -27,6 +29,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 SIZES = {"6k": 1, "40k": 7, "160k": 27, "640k": 107, "1m": 167}  # copies of the 6000-grain bed
 MARK = ("<!-- bench_scale:begin -->", "<!-- bench_scale:end -->")
+MIN_WORK = 2e7  # particle-steps per size at least: small beds repeat the run
 
 
 def base_config():
@@ -109,12 +112,26 @@ def _child(size: str, threads: int, steps: int, cache: str) -> dict:
     t_tile = time.perf_counter() - t0
     c = cfg.model_copy(deep=True)
     c.bed = big.config
+    # the same steps (the same stretch of the impact, with its neighbour rebuilds) at every
+    # size; small beds repeat the run to reach MIN_WORK particle-steps
     c.run.t_max = steps * cfg.run.dt
-    s = run_impact(c, out=None, bed=big, threads=threads).summary
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    reps = max(1, int(MIN_WORK / (big.state.n * steps)))
+    ru0 = resource.getrusage(resource.RUSAGE_SELF)
+    wall = 0.0
+    for _ in range(reps):
+        s = run_impact(c, out=None, bed=big, threads=threads).summary
+        wall += s["wall_s"]
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (ru.ru_utime - ru0.ru_utime) + (ru.ru_stime - ru0.ru_stime)
+    rss = ru.ru_maxrss
+    s["particle_steps_per_s"] = reps * s["particles"] * s["steps"] / wall
     return {"size": size, "threads": threads, "particles": s["particles"], "steps": s["steps"],
-            "wall_s": s["wall_s"], "particle_steps_per_s": s["particle_steps_per_s"],
+            "wall_s": wall, "particle_steps_per_s": s["particle_steps_per_s"],
             "ns_per_particle_step": 1e9 / s["particle_steps_per_s"] * threads,
+            # CPU time (all threads) of the whole run, set-up included: the cost on a loaded
+            # machine, where wall time also counts the waits for a core
+            "cpu_ns_per_particle_step": 1e9 * cpu / (reps * s["particles"] * s["steps"]),
+            "repeats": reps,
             "neighbor_builds": s["neighbor_builds"], "maxrss_mb": rss / 1024,
             "rss_before_mb": rss0 / 1024, "tile_s": t_tile}
 
@@ -130,18 +147,18 @@ def run_child(size: str, threads: int, steps: int, cache: str, timeout: float) -
 
 
 def table(rows: list[dict]) -> str:
-    ref = {r["threads"]: r["particle_steps_per_s"] for r in rows if r["size"] == "6k"}
-    lines = ["| grains | threads | steps | M particle-steps/s | ns per particle-step x threads "
-             "| cost vs 6k | peak RSS MB | RSS per grain (B) | marginal B per grain vs 6k |",
+    ref = {r["threads"]: r["cpu_ns_per_particle_step"] for r in rows if r["size"] == "6k"}
+    lines = ["| grains | threads | steps | M particle-steps/s (wall) | CPU ns per particle-step "
+             "| CPU cost vs 6k | peak RSS MB | RSS per grain (B) | marginal B per grain vs 6k |",
              "|---|---|---|---|---|---|---|---|---|"]
     base = {r["threads"]: r for r in rows if r["size"] == "6k"}
     for r in rows:
-        rel = ref[r["threads"]] / r["particle_steps_per_s"] if r["threads"] in ref else math.nan
+        rel = r["cpu_ns_per_particle_step"] / ref[r["threads"]] if r["threads"] in ref else math.nan
         b = base.get(r["threads"])
         marg = ((r["maxrss_mb"] - b["maxrss_mb"]) * 2**20 / (r["particles"] - b["particles"])
                 if b is not None and r["particles"] > b["particles"] else math.nan)
         lines.append(f"| {r['particles']} | {r['threads']} | {r['steps']} | "
-                     f"{r['particle_steps_per_s'] / 1e6:.2f} | {r['ns_per_particle_step']:.0f} | "
+                     f"{r['particle_steps_per_s'] / 1e6:.2f} | {r['cpu_ns_per_particle_step']:.0f} | "
                      f"{rel:.2f} | {r['maxrss_mb']:.0f} | "
                      f"{r['maxrss_mb'] * 2**20 / r['particles']:.0f} | {marg:.0f} |")
     return "\n".join(lines)
@@ -152,7 +169,8 @@ def main() -> None:
     ap.add_argument("--sizes", nargs="+", default=["6k", "40k", "160k", "640k"], choices=list(SIZES),
                     help="bed sizes (copies of the 6000-grain bed: 1, 7, 27, 107, 167)")
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2], help="numba thread counts")
-    ap.add_argument("--steps", type=int, default=300, help="impact steps per run")
+    ap.add_argument("--steps", type=int, default=300,
+                    help="impact steps per run (small beds repeat it to 2e7 particle-steps)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="time limit per child, s")
     ap.add_argument("--cache", default=None, help="bed cache folder (default: granimpact's)")
     ap.add_argument("--write", action="store_true", help="write the table into bench/README.md")
