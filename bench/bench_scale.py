@@ -148,8 +148,8 @@ def run_child(size: str, threads: int, steps: int, cache: str, timeout: float) -
 
 def table(rows: list[dict]) -> str:
     ref = {r["threads"]: r["cpu_ns_per_particle_step"] for r in rows if r["size"] == "6k"}
-    lines = ["| grains | threads | steps | M particle-steps/s (wall) | CPU ns per particle-step "
-             "| CPU cost vs 6k | peak RSS MB | RSS per grain (B) | marginal B per grain vs 6k |",
+    lines = ["| bodies | threads | steps | M particle-steps/s (wall) | CPU ns per particle-step "
+             "| CPU cost vs 6k | peak RSS MB | RSS per body (B) | marginal B per body vs 6k |",
              "|---|---|---|---|---|---|---|---|---|"]
     base = {r["threads"]: r for r in rows if r["size"] == "6k"}
     for r in rows:
