@@ -206,6 +206,18 @@ def _pair_lines(contact: dict, pair_style: str) -> tuple[list[str], str]:
     raise ValueError(f"unknown pair_style {pair_style!r}")
 
 
+def _snapshot_lines(every: int) -> list[str]:
+    """Periodic dumps of the bodies and of the contacts with their forces (none for 0)."""
+    if every <= 0:
+        return []
+    return [
+        "compute cpl all pair/local dist fx fy",
+        "compute ppl all property/local patom1 patom2",
+        f"dump snap all custom {every} snap.*.txt id type x y vx vy omegaz fx fy",
+        f"dump cont all local {every} contacts.*.txt c_ppl[1] c_ppl[2] c_cpl[1] c_cpl[2] c_cpl[3]",
+    ]
+
+
 def _write_data(path: Path, pos, radius, mass, types, xlo, xhi, ylo, yhi) -> None:
     write_data_arrays(path, pos, None, None, radius, mass, types, (xlo, xhi, ylo, yhi),
                       title="granimpact bed for the LAMMPS peer")
@@ -214,7 +226,7 @@ def _write_data(path: Path, pos, radius, mass, types, xlo, xhi, ylo, yhi) -> Non
 def run_lammps_impact(pos, radius, mass, kind, width, y_top, intruder, contact, dt, steps,
                       nprocs=1, pair_style="granular", workdir=None, *, g=None, warmup=100,
                       neighbor="bin", wall_meff="grain", record_every=1, timeout=600.0,
-                      keep=False) -> dict:
+                      keep=False, snapshot_every=0) -> dict:
     """Run the intruder impact in LAMMPS and time it.
 
     Parameters
@@ -236,6 +248,10 @@ def run_lammps_impact(pos, radius, mass, kind, width, y_top, intruder, contact, 
         collection per type, cheaper binning with the big intruder).
     wall_meff : "grain" (walls in ``fix freeze``: m_eff = grain mass) or "reduced".
     record_every : intruder y/vy written every this many steps (1 = every step).
+    snapshot_every : every this many steps (0: never) a snapshot as granimpact's: ``dump custom``
+        of every atom's id, type, x, y, vx, vy, omegaz, fx, fy, and ``compute pair/local`` (with
+        ``property/local`` for the atom ids) through ``dump local`` of every contact's ids,
+        distance and force (text files in the work folder).
 
     Returns
     -------
@@ -303,6 +319,7 @@ def run_lammps_impact(pos, radius, mass, kind, width, y_top, intruder, contact, 
             "fix e2d all enforce2d",
             f"variable yi equal y[{nid}]", f"variable vyi equal vy[{nid}]",
             f'fix rec all print {record_every} "${{yi}} ${{vyi}}" file intruder.txt screen no',
+            *_snapshot_lines(int(snapshot_every)),
             "thermo_style custom step atoms ke v_yi cpu", "thermo 1000",
             f"run {int(warmup)}",
             f"run {int(steps)}",
@@ -324,7 +341,7 @@ def run_lammps_impact(pos, radius, mass, kind, width, y_top, intruder, contact, 
             "particle_steps_per_s": n_total * timed["steps"] / wall_s,
             "mobile_particle_steps_per_s": n_mobile * timed["steps"] / wall_s,
             "nprocs": timed["procs"], "pair_style": pair_style, "pair_style_used": style_used,
-            "neighbor": neighbor, "wall_meff": wall_meff,
+            "neighbor": neighbor, "wall_meff": wall_meff, "snapshot_every": int(snapshot_every),
             "intruder_y_final": _parse_tagged(log, "INTRUDER_Y"),
             "intruder_vy_final": _parse_tagged(log, "INTRUDER_VY"),
             "breakdown": timed["breakdown"], "process_wall_s": proc_s,

@@ -63,7 +63,7 @@ def _polygon_cut(body, disk, pos, radius, width, skin_big, theta, shape_of, vsta
                           radius[disk] + rounding[sid] + skin_big)
 
 
-@nb.njit(cache=True)
+@nb.njit(inline="always", cache=True)
 def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cell_items,
               ncx, ncy, xoffs, skin, skin_big, out, o, theta, shape_of, vstart, verts, normals,
               rounding, core_radius):
@@ -89,11 +89,18 @@ def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, ce
         if yy < 0 or yy >= ncy:
             continue
         for ox in xoffs:
-            cc = yy * ncx + (cx + ox) % ncx
-            for q in range(cell_start[cc], cell_start[cc + 1]):
+            # ox in [0, ncx): one subtraction wraps the column (no integer division here)
+            xx = cx + ox
+            if xx >= ncx:
+                xx -= ncx
+            cc = yy * ncx + xx
+            # a cell lists its members by increasing index: the partners m > i are its tail
+            q0 = cell_start[cc]
+            for q in range(cell_start[cc + 1] - 1, q0 - 1, -1):
                 m = cell_items[q]
-                if m > i and not (wall_i and kind[m] == WALL) and \
-                        _within(pos, radius, i, m, width, skin):
+                if m <= i:
+                    break
+                if not (wall_i and kind[m] == WALL) and _within(pos, radius, i, m, width, skin):
                     if c < cap:
                         out[o + c] = m
                     c += 1

@@ -12,7 +12,9 @@ Layout (documented in docs/runfile.md):
         contacts/{i,j,fn,ft,nx,ny,cx,cy}      touching pairs
     /checkpoint           (only in checkpoint files) full state + contact list
 
-Arrays are chunked and gzip-compressed; dataset timestamps are off so that the same run gives
+Series and body arrays are chunked and gzip-compressed; snapshot arrays are stored
+uncompressed with a Fletcher-32 checksum (gzip saved about 15 % of their size at three times
+the write time); dataset timestamps are off so that the same run gives
 the same contents apart from the wall-clock attributes ``timing`` and ``created``.
 """
 
@@ -52,11 +54,14 @@ def series_columns(series) -> list:
     return list(SERIES_COLUMNS) + [k for k in series if k not in SERIES_COLUMNS]
 
 
-def _ds(group, name, data):
+def _ds(group, name, data, compress: bool = True):
+    """A dataset; larger ones chunked and gzip-compressed, or (``compress=False``, snapshots)
+    stored plain with a Fletcher-32 checksum, so that damage is still detected on reading."""
     data = np.asarray(data)
     kw = {}
     if data.size > 64:
-        kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True, "chunks": True}
+        kw = ({"compression": "gzip", "compression_opts": 4, "shuffle": True, "chunks": True}
+              if compress else {"fletcher32": True, "chunks": True})
     return group.create_dataset(name, data=data, track_times=False, **kw)
 
 
@@ -94,10 +99,10 @@ class RunWriter:
         g.attrs["step"] = int(step)
         for name, arr in (("pos", pos), ("vel", vel), ("omega", omega), ("force", load),
                           ("stress", stress)):
-            _ds(g, name, arr)
+            _ds(g, name, arr, compress=False)
         c = g.create_group("contacts")
         for k in CONTACT_FIELDS:
-            _ds(c, k, contacts[k])
+            _ds(c, k, contacts[k], compress=False)
         self.n_snap += 1
 
     def close(self, series: dict, summary: dict, csv: bool = True, t_offset: float = 0.0,

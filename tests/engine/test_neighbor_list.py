@@ -1,0 +1,63 @@
+"""The cell-list neighbour search against an all-pairs search.
+
+Independent reference: every pair i < j whose centres are closer than r_i + r_j + skin
+(skin_big for a pair with a large body), minimum image in x, wall-wall pairs left out. The
+cell list must find exactly these pairs, each row sorted by partner, and the reverse index
+must list every slot of a body's second member in slot order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granimpact.dem import State
+from granimpact.dem.neighbors import NeighborSearch
+
+
+def random_system(n=600, width=12.3, seed=0):
+    rng = np.random.default_rng(seed)
+    nw = 24
+    pos = np.column_stack([rng.uniform(0, width, n), rng.uniform(1.0, 30.0, n)])
+    wall = np.column_stack([(np.arange(nw) + 0.5) * width / nw, np.full(nw, 0.5)])
+    radius = np.concatenate([np.full(nw, 0.5), rng.uniform(0.4, 0.6, n)])
+    kind = np.concatenate([np.ones(nw, np.int8), np.zeros(n, np.int8)])
+    s = State(pos=np.vstack([wall, pos]), vel=np.zeros((n + nw, 2)), omega=np.zeros(n + nw),
+              radius=radius, mass=4 * radius**2, kind=kind, width=width)
+    s.append(pos=(width - 0.2, 15.0), vel=(0, 0), omega=0, radius=2.5, mass=25.0, kind=2)
+    return s
+
+
+def brute_force(s, skin, skin_big, big_radius):
+    n = s.n
+    big = s.radius > big_radius
+    dx = s.pos[:, None, 0] - s.pos[None, :, 0]
+    dx -= s.width * np.round(dx / s.width)
+    dy = s.pos[:, None, 1] - s.pos[None, :, 1]
+    sk = np.where(big[:, None] | big[None, :], skin_big, skin)
+    cut = s.radius[:, None] + s.radius[None, :] + sk
+    near = dx**2 + dy**2 < cut**2
+    wall = s.kind == 1
+    near &= ~(wall[:, None] & wall[None, :])
+    near &= np.arange(n)[:, None] < np.arange(n)[None, :]
+    return {(int(i), int(j)) for i, j in zip(*np.nonzero(near))}
+
+
+@pytest.mark.parametrize("seed,skin", [(0, 0.3), (1, 0.1), (2, 1.0)])
+def test_cell_list_finds_exactly_the_pairs_within_the_cut(seed, skin):
+    s = random_system(seed=seed)
+    search = NeighborSearch(skin=skin, skin_big=max(1.0, skin), big_radius=1.5)
+    c = search.build(s)
+    rows = [c.j[c.start[i]:c.start[i + 1]] for i in range(s.n)]
+    assert all(np.all(np.diff(r) > 0) for r in rows)  # sorted, no duplicates
+    found = {(i, int(j)) for i, r in enumerate(rows) for j in r}
+    expected = brute_force(s, search.skin, search.skin_big, search.big_radius)
+    assert len(expected) > 1000  # a dense enough system to exercise every cell neighbour
+    assert found == expected
+    first = c.first()
+    for b in range(s.n):
+        slots = c.rev[c.rstart[b]:c.rstart[b + 1]]
+        assert np.all(np.diff(slots) > 0)
+        assert np.all(c.j[slots] == b)
+        assert len(slots) == np.count_nonzero(c.j == b)
+        assert np.all(first[slots] < b)
