@@ -56,10 +56,13 @@ BED_LABEL = {"default": "6000 grains, 100 d", "large": "40,200 grains, 200 d"}
 def bed_config(name: str, model: int) -> ImpactConfig:
     cfg = ImpactConfig()
     if name == "large":
-        # the grain count of `granimpact reproduce restitution`, so the cached bed is shared
-        from granimpact.reproduce import grains_for
+        # the grain count of `granimpact reproduce restitution`; prepared with the compact
+        # method (minutes instead of a quarter of an hour: bed preparation is not timed here,
+        # and both codes start from the same bed)
+        from granimpact.studies.impacts import grains_for
 
-        cfg = ImpactConfig(bed=BedConfig(n=grains_for(200.0, 200.0), width=200.0, height=200.0))
+        cfg = ImpactConfig(bed=BedConfig(n=grains_for(200.0, 200.0), width=200.0, height=200.0,
+                                         method="compact"))
     elif name != "default":
         raise SystemExit(f"--beds: unknown bed {name!r} (allowed: default, large)")
     return cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
