@@ -1,4 +1,4 @@
-"""LAMMPS peer for the granimpact speed benchmark (GitHub issue 2).
+"""LAMMPS peer for the granimpact speed benchmark.
 
 Runs the same intruder impact that granimpact runs -- a disk intruder launched into a bed of
 polydisperse frictional disks above a floor of frozen wall particles, periodic in x -- in LAMMPS
