@@ -103,19 +103,26 @@ def _uniform(tr: Trajectory):
     return tu, res[0], res[1], res[2], dt, True
 
 
-#: The automatic filter width is 1/8 of the time from the impact to the first sample at
-#: AUTO_DEPTH_FRACTION of the deepest (raw) depth: the deceleration phase. Not to the deepest
-#: point itself: a DEM intruder that creeps on at f ~ m g reaches it only at the end of the
-#: record, and a window that long flattens the deceleration it should resolve.
+#: The automatic filter width is 1/8 of the deceleration time: from the impact to the deepest
+#: (raw) point, unless the intruder creeps. A DEM intruder that creeps on at f ~ m g takes
+#: longer for its last (1 - AUTO_DEPTH_FRACTION) of depth than for the rest, and reaches its
+#: deepest point only at the end of the record; a window that long flattens the deceleration
+#: it should resolve, so there the time to AUTO_DEPTH_FRACTION of the depth is used. A
+#: trajectory that stops (experiments, the Poncelet law itself) keeps the full time: near the
+#: stop a shorter window on noisy data biases f0.
 AUTO_DEPTH_FRACTION = 0.9
 
 
 def _auto_window(t, z):
-    """1/8 of the time from the (raw) impact to the first (raw) depth of 0.9 z_max."""
+    """1/8 of the time from the (raw) impact to the (raw) deepest point, or to the first depth
+    of 0.9 z_max when the last tenth of the depth takes longer than the rest (creep)."""
     after = np.nonzero(z >= 0)[0]
     i0 = int(after[0]) if after.size else 0
-    zmax = float(np.max(z[i0:]))
-    i1 = i0 + int(np.argmax(z[i0:] >= AUTO_DEPTH_FRACTION * zmax))
+    i_max = i0 + int(np.argmax(z[i0:]))
+    zmax = float(z[i_max])
+    i_frac = i0 + int(np.argmax(z[i0:] >= AUTO_DEPTH_FRACTION * zmax))
+    creeps = (t[i_max] - t[i_frac]) > (t[i_frac] - t[i0])
+    i1 = i_frac if creeps else i_max
     return max((t[i1] - t[i0]) / 8.0, 0.0)
 
 
