@@ -231,6 +231,6 @@ def participation_cmd(
     summary = {**pa.summary, "v_f": v_f, "t0": t0, "front_source": source,
                "n_frames": len(frames), "t": pa.t, "P": pa.P}
     summary["plot"] = _save(pa.plot(), out, "participation.png")
-    summary["units"] = {"v_f": "d/tau_c", "t0": "tau_c", "t": "tau_c", "slice_width": "rad",
-                        "P_mean": "1", "P_max": "1", "P_pooled": "1", "P": "1"}
+    summary["units"] = {**{k: _MAP_UNITS[k] for k in ("v_f", "t0", "slice_width")}, "t": "tau_c",
+                        **dict.fromkeys(("P_mean", "P_max", "P_pooled", "P"), "1")}
     emit(summary, json_, title="participation ratio")
