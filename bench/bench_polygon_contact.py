@@ -46,13 +46,13 @@ def _disk(pts, X, Y, R, rg, width):
 
 
 @nb.njit(cache=True)
-def _disk_law(pts, X, Y, R, rg, width, prm):
+def _disk_law(pts, X, Y, R, rg, width, prm, row):
     acc = 0.0
     for i in range(pts.shape[0]):
         dx = min_image(pts[i, 0] - X, width)
         dy = pts[i, 1] - Y
-        hit, fx, fy, fn, ft, sx, sy, en = contact_force(dx, dy, rg, R, 0.1, -0.2, 0.0, 0.0,
-                                                        0.99, 0.0, 0.0, 0.01, prm)
+        hit, fx, fy, fn, ft, sx, sy, en, _ = contact_force(dx, dy, rg, R, 0.1, -0.2, 0.0, 0.0,
+                                                           0.99, 0.0, 0.0, 0.01, prm, row)
         acc += fx + fy
     return acc
 
@@ -111,11 +111,11 @@ def main() -> dict:
     a = ap.parse_args()
     rng = np.random.default_rng(0)
     rg, skin, width = 0.5, 1.0, 100.0
-    prm = ContactTable(ContactConfig()).params[GRAIN, INTRUDER]
+    prm, row = ContactTable(ContactConfig()).rows, 3 * GRAIN + INTRUDER
     R = 5.0
     pts = _annulus(rng, a.n, 0.0, R + rg + skin)
     jobs = {"disk": (_disk, (pts, 50.0, 30.0, R, rg, width)),
-            "disk law": (_disk_law, (pts, 50.0, 30.0, R, rg, width, prm))}
+            "disk law": (_disk_law, (pts, 50.0, 30.0, R, rg, width, prm, row))}
     bodies = {"triangle (3 vertices)": Spheropolygon.triangle(1.0, 16.0, 0.0, 0.375),
               "triangle + tail (5)": Spheropolygon.triangle(1.0, 16.0, 4.0, 0.375),
               "64-gon": Spheropolygon.regular(64, 5.0, 0.05)}

@@ -27,9 +27,9 @@ def test_no_nan_at_exactly_zero_overlap(alpha):
         assert np.isfinite(normal_dashpot(mode, 0.7, 0.5, k, alpha, xa1))
     # and the whole law at the smallest positive overlap stays finite
     cfg = ContactConfig(alpha=alpha).with_model(1)
-    prm = ContactTable(cfg).params[GRAIN, GRAIN]
+    prm, row = ContactTable(cfg).rows, 3 * GRAIN + GRAIN
     dx = 1.0 - 2.0**-52
-    out = contact_force(dx, 0.0, 0.5, 0.5, -0.1, 0.05, 0.3, -0.2, 0.5, 0.01, 0.02, 0.02, prm)
+    out = contact_force(dx, 0.0, 0.5, 0.5, -0.1, 0.05, 0.3, -0.2, 0.5, 0.01, 0.02, 0.02, prm, row)
     assert out[0] and all(np.isfinite(out[1:]))
 
 

@@ -42,7 +42,7 @@ def shaped_geometry(g, b, pos, radius, theta, shape_of, vstart, verts, normals, 
 
 @nb.njit(inline="always", cache=True, fastmath={"contract"})
 def shaped_pair(g, b, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, verts, normals,
-                rounding, sx, sy, dt, prm, width):
+                rounding, sx, sy, dt, prm, row, width):
     """One contact of disk g with shaped body b through `contact_force`.
 
     The law gets the polygon's overlap and normal as a disk pair of radii (r_g, rounding) at
@@ -50,7 +50,7 @@ def shaped_pair(g, b, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, v
     the two surface points with zero spins, so it runs unchanged; a rounded vertex is then
     exactly a disk of the rounding radius. Returns (hit, F on g, fn,
     ft, spring, energy, torque on g, torque on b, feature)."""
-    c_shift = 0.5 if prm[P_LEVER] != 0.0 else 0.0
+    c_shift = 0.5 if prm[row, P_LEVER] != 0.0 else 0.0
     x, dist, nx, ny, lx, ly, ax, ay, feat = shaped_geometry(
         g, b, pos, radius, theta, shape_of, vstart, verts, normals, rounding, width, c_shift)
     if x <= 0.0:
@@ -69,16 +69,37 @@ def shaped_pair(g, b, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, v
     d = max(dist, MIN_CORE_DISTANCE)
     sid = shape_of[b]
     hit, fx, fy, fn, ft, sx, sy, en, _ = contact_force(
-        d * nx, d * ny, radius[g], rounding[sid], cvx, cvy, 0.0, 0.0, m_eff, sx, sy, dt, prm)
+        d * nx, d * ny, radius[g], rounding[sid], cvx, cvy, 0.0, 0.0, m_eff, sx, sy, dt, prm, row)
     if not hit:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1
     fgx, fgy, fbx, fby, tg, tb = pair_loads(nx, ny, fn, ft, lx, ly, ax, ay)
     return True, fgx, fgy, fn, ft, sx, sy, en, tg, tb, feat
 
 
+#: a pair row code at or above this has a shaped member; its parameter row is code - SHAPED
+SHAPED = 16
+
+
+@nb.njit(parallel=True, cache=True)
+def pair_rows(kind, shape_of, start, pj):
+    """Per pair slot, the row of the flat parameter table (3 k_i + k_j), plus `SHAPED` when a
+    member is a shaped body: one sequential read in the force pass instead of two kinds and
+    two shape ids of scattered bodies."""
+    n = start.shape[0] - 1
+    out = np.empty(pj.shape[0], np.int32)
+    for i in nb.prange(n):
+        for p in range(start[i], start[i + 1]):
+            j = pj[p]
+            r = 3 * np.int32(kind[i]) + np.int32(kind[j])
+            if shape_of[i] >= 0 or shape_of[j] >= 0:
+                r += SHAPED
+            out[p] = r
+    return out
+
+
 @nb.njit(parallel=True, cache=True, fastmath={"contract"})
-def pair_forces(pos, vel, omega, radius, inv_mass, kind, start, pj, spring, fpair, epair,
-                params, width, dt, want_energy, theta, shape_of, vstart, verts, normals,
+def pair_forces(pos, vel, omega, radius, inv_mass, start, pj, prow, spring, fpair, epair,
+                rows, width, dt, want_energy, theta, shape_of, vstart, verts, normals,
                 rounding):
     n = pos.shape[0]
     for i in nb.prange(n):
@@ -89,20 +110,20 @@ def pair_forces(pos, vel, omega, radius, inv_mass, kind, start, pj, spring, fpai
         wi = omega[i]
         ri = radius[i]
         imi = inv_mass[i]
-        ki = kind[i]
         for p in range(start[i], start[i + 1]):
             j = pj[p]
-            if shape_of[i] >= 0 or shape_of[j] >= 0:
-                _shaped_slot(i, j, p, pos, vel, omega, radius, theta, inv_mass, kind, spring,
-                             fpair, epair, params, width, dt, want_energy, shape_of, vstart,
-                             verts, normals, rounding)
+            row = prow[p]
+            if row >= SHAPED:
+                _shaped_slot(i, j, p, row - SHAPED, pos, vel, omega, radius, theta, inv_mass,
+                             spring, fpair, epair, rows, width, dt, want_energy, shape_of,
+                             vstart, verts, normals, rounding)
                 continue
             dx = min_image(xi - pos[j, 0], width)
             dy = yi - pos[j, 1]
             m_eff = 1.0 / (imi + inv_mass[j])
             hit, fx, fy, fn, ft, sx, sy, en, shift = contact_force(
                 dx, dy, ri, radius[j], vxi - vel[j, 0], vyi - vel[j, 1],
-                wi, omega[j], m_eff, spring[p, 0], spring[p, 1], dt, params[ki, kind[j]])
+                wi, omega[j], m_eff, spring[p, 0], spring[p, 1], dt, rows, row)
             fpair[p, 0] = fx
             fpair[p, 1] = fy
             fpair[p, 2] = fn
@@ -115,11 +136,10 @@ def pair_forces(pos, vel, omega, radius, inv_mass, kind, start, pj, spring, fpai
 
 
 @nb.njit(inline="always", cache=True, fastmath={"contract"})
-def _shaped_slot(i, j, p, pos, vel, omega, radius, theta, inv_mass, kind, spring, fpair, epair,
-                 params, width, dt, want_energy, shape_of, vstart, verts, normals, rounding):
+def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring, fpair, epair,
+                 rows, width, dt, want_energy, shape_of, vstart, verts, normals, rounding):
     """Pair slot p = (i, j) with a shaped member; pairs of two shaped bodies do not interact."""
     m_eff = 1.0 / (inv_mass[i] + inv_mass[j])
-    prm = params[kind[i], kind[j]]
     hit = False
     g_first = shape_of[i] < 0
     # two calls rather than a swap of i and j: the parallel loop's index may be unsigned, and
@@ -127,11 +147,11 @@ def _shaped_slot(i, j, p, pos, vel, omega, radius, theta, inv_mass, kind, spring
     if g_first:
         hit, fx, fy, fn, ft, sx, sy, en, tg, tb, feat = shaped_pair(
             i, j, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, verts, normals,
-            rounding, spring[p, 0], spring[p, 1], dt, prm, width)
+            rounding, spring[p, 0], spring[p, 1], dt, rows, row, width)
     elif shape_of[j] < 0:
         hit, fx, fy, fn, ft, sx, sy, en, tg, tb, feat = shaped_pair(
             j, i, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, verts, normals,
-            rounding, spring[p, 0], spring[p, 1], dt, prm, width)
+            rounding, spring[p, 0], spring[p, 1], dt, rows, row, width)
     else:
         fx = fy = fn = ft = sx = sy = en = tg = tb = 0.0
         feat = -1

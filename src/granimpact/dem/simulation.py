@@ -89,6 +89,7 @@ class Simulation:
             new[: min(len(old), s.n)] = old[: s.n]
             setattr(self, name, new)
         self.clist = self.search.build(s, self.clist)
+        self.prow = kernels.pair_rows(s.kind, s.shape_id, self.clist.start, self.clist.j)
         if history is not None:
             self.history_dropped = place_history(self.clist, history)
         self.epair = np.zeros(self.clist.n_pairs)
@@ -96,13 +97,15 @@ class Simulation:
         self._forces(want_energy=True, spring_dt=0.0)
 
     def _rebuild(self) -> None:
-        self.clist = self.search.build(self.state, self.clist)
+        s = self.state
+        self.clist = self.search.build(s, self.clist)
+        self.prow = kernels.pair_rows(s.kind, s.shape_id, self.clist.start, self.clist.j)
         self.epair = np.zeros(self.clist.n_pairs)
 
     def _forces(self, want_energy: bool, half_dt: float = 0.0, spring_dt: float | None = None) -> None:
         s, c = self.state, self.clist
-        kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.inv_mass, s.kind, c.start,
-                            c.j, c.spring, c.fpair, self.epair, self.table.params, s.width,
+        kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.inv_mass, c.start, c.j,
+                            self.prow, c.spring, c.fpair, self.epair, self.table.rows, s.width,
                             self.dt if spring_dt is None else spring_dt, want_energy, s.theta,
                             *self._shape_args)
         kernels.sum_kick(s.vel, s.omega, s.radius, self.inv_mass, self.inv_inertia, s.kind,
@@ -338,5 +341,6 @@ class Simulation:
         self.clist = ContactList(**{f.name: (np.array(arrays[f.name]) if f.name != "builds"
                                              else int(arrays[f.name])) for f in fields(ContactList)})
         self.epair = np.array(arrays["epair"])
+        self.prow = kernels.pair_rows(s.kind, s.shape_id, self.clist.start, self.clist.j)
         self.steps = int(arrays["steps"])
         self.t_start = float(arrays["t_start"])

@@ -63,6 +63,12 @@ class ContactTable:
             p[a, b] = p[b, a] = row
         self.params = p
 
+    @property
+    def rows(self) -> np.ndarray:
+        """The table as (9, N_PARAMS): row 3 ki + kj is the pair of kinds (ki, kj); a view,
+        so edits of ``params`` show here."""
+        return self.params.reshape(-1, N_PARAMS)
+
     def describe(self) -> dict:
         out = {}
         for a, b in [(0, 0), (0, 1), (0, 2)]:
