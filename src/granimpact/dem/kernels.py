@@ -362,3 +362,210 @@ def region_forces(b, start, rstart, rev, fpair, feature_region, n_regions):
             out[r, 0] -= fpair[p, 0]
             out[r, 1] -= fpair[p, 1]
     return out
+
+
+@nb.njit(parallel=True, cache=True)
+def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, kind, start,
+                   rstart, rev, fpair, force, torque, gravity, drag, dt, width, fix_x, fix_rot,
+                   pos_at_build, is_big, thr2, thr2_big, shape_of, theta_at_build, terms,
+                   want_terms, rec, stash):
+    """`sum_kick` of one step and `kick_drift` of the next in one pass over the bodies (one
+    parallel region and one sweep of the arrays instead of two), the same operations in the
+    same order. With ``want_terms``, each body's kinetic (translation, rotation) and
+    potential energy between the two halves go to ``terms`` (for `energy_sums`); body
+    ``rec`` (>= 0) leaves its position, velocity, omega and theta there in ``stash``."""
+    n = vel.shape[0]
+    half_dt = 0.5 * dt
+    moved = 0
+    for i in nb.prange(n):
+        fx = 0.0
+        fy = 0.0
+        tq = 0.0
+        shift = 0.0
+        tqx = 0.0
+        shaped = False
+        for p in range(start[i], start[i + 1]):
+            fx += fpair[p, 0]
+            fy += fpair[p, 1]
+            if fpair[p, 7] != 0.0:
+                tqx += fpair[p, 5]
+                shaped = True
+            else:
+                tq += fpair[p, 3]
+                shift += fpair[p, 4]
+        for q in range(rstart[i], rstart[i + 1]):
+            p = rev[q]
+            fx -= fpair[p, 0]
+            fy -= fpair[p, 1]
+            if fpair[p, 7] != 0.0:
+                tqx += fpair[p, 6]
+                shaped = True
+            else:
+                tq += fpair[p, 3]
+                shift += fpair[p, 4]
+        tq = tq * -radius[i] + shift
+        if shaped:
+            tq += tqx
+        force[i, 0] = fx
+        force[i, 1] = fy
+        torque[i] = tq
+        if kind[i] == WALL:
+            continue
+        im = inv_mass[i]
+        if not fix_x[i]:
+            vel[i, 0] += half_dt * (fx * im - drag * vel[i, 0])
+        vel[i, 1] += half_dt * (fy * im - gravity - drag * vel[i, 1])
+        if not fix_rot[i]:
+            omega[i] += half_dt * (tq * inv_inertia[i] - drag * omega[i])
+        if want_terms:
+            terms[i, 0] = 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
+            if inv_inertia[i] > 0:
+                terms[i, 1] = 0.5 * omega[i] ** 2 / inv_inertia[i]
+            terms[i, 2] = mass[i] * gravity * pos[i, 1]
+        if i == rec:
+            stash[0] = pos[i, 0]
+            stash[1] = pos[i, 1]
+            stash[2] = vel[i, 0]
+            stash[3] = vel[i, 1]
+            stash[4] = omega[i]
+            stash[5] = theta[i]
+        # the next step's half kick and drift (`kick_drift`)
+        vx = vel[i, 0] + half_dt * (force[i, 0] * im - drag * vel[i, 0])
+        vy = vel[i, 1] + half_dt * (force[i, 1] * im - gravity - drag * vel[i, 1])
+        w = omega[i] + half_dt * (torque[i] * inv_inertia[i] - drag * omega[i])
+        if fix_x[i]:
+            vx = vel[i, 0]
+        if fix_rot[i]:
+            w = omega[i]
+        vel[i, 0] = vx
+        vel[i, 1] = vy
+        omega[i] = w
+        x = pos[i, 0] + vx * dt
+        if x >= width:
+            x -= width
+        elif x < 0.0:
+            x += width
+        pos[i, 0] = x
+        pos[i, 1] += vy * dt
+        theta[i] += w * dt
+        ddx = min_image(x - pos_at_build[i, 0], width)
+        ddy = pos[i, 1] - pos_at_build[i, 1]
+        lim = thr2_big if is_big[i] else thr2
+        if shape_of[i] >= 0:
+            reach = math.sqrt(ddx * ddx + ddy * ddy) + radius[i] * abs(theta[i] - theta_at_build[i])
+            if reach * reach > lim:
+                moved += 1
+        elif ddx * ddx + ddy * ddy > lim:
+            moved += 1
+    return moved
+
+
+@nb.njit(cache=True)
+def energy_sums(terms, kind, inv_inertia, epair):
+    """`energies` from the per-body terms of `sum_kick_drift`, summed in the same order."""
+    ek = 0.0
+    ep = 0.0
+    for i in range(terms.shape[0]):
+        if kind[i] == WALL:
+            continue
+        ek += terms[i, 0]
+        if inv_inertia[i] > 0:
+            ek += terms[i, 1]
+        ep += terms[i, 2]
+    ee = 0.0
+    for p in range(epair.shape[0]):
+        ee += epair[p]
+    return ek, ep, ee
+
+
+#: columns of the per-step row of the recorded body written by `advance`
+(ROW_STEP, ROW_T, ROW_X, ROW_Y, ROW_VX, ROW_VY, ROW_OMEGA, ROW_THETA, ROW_FX, ROW_FY,
+ ROW_TORQUE, ROW_EKIN, ROW_EPOT, ROW_EEL) = range(14)
+ROW_COLUMNS = 14  # then fx, fy of each surface region of a shaped body
+
+
+@nb.njit(cache=True)
+def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, width,
+            pos, vel, omega, theta, radius, mass, inv_mass, inv_inertia, kind, force, torque,
+            fix_x, fix_rot, is_big, thr2, thr2_big, shape_of, vstart, verts, normals, rounding,
+            start, pj, prow, spring, fpair, epair, rstart, rev, pos_at_build, theta_at_build,
+            rows, rec, rec_every, feature_region, n_regions, out, energy_last):
+    """Up to ``nmax`` velocity-Verlet steps in one call (no return to Python per step).
+
+    Returns (steps completed, rebuild): with rebuild True, one more step has drifted and
+    needs a new contact list before its forces; call again with ``pending`` True. With ``rec``
+    >= 0, row k of ``out`` gets body rec's state and forces after step steps0 + k + 1
+    (`ROW_*` columns), and on its recorded steps (multiples of ``rec_every``) the energies
+    and region forces; the elastic energies ``epair`` are computed on those steps and, with
+    ``energy_last``, on the last one. The passes are the ones a step of `Simulation` makes
+    one by one, in the same order, so the result is the same to the bit."""
+    half_dt = 0.5 * dt
+    n = pos.shape[0]
+    terms = np.zeros((n, 3))
+    stash = np.zeros(6)
+    done = 0
+    drifted = -1  # moved-body count of a step already drifted by `sum_kick_drift`
+    while done < nmax:
+        if pending:
+            pending = False
+        else:
+            if drifted >= 0:
+                moved = drifted
+            else:
+                moved = kick_drift(pos, vel, omega, theta, inv_mass, inv_inertia, kind, force,
+                                   torque, gravity, drag, dt, width, pos_at_build, is_big, thr2,
+                                   thr2_big, shape_of, radius, theta_at_build, fix_x, fix_rot)
+            drifted = -1
+            if moved > 0 or (rebuild_every > 0 and (steps0 + done + 1) % rebuild_every == 0):
+                return done, True
+        done += 1
+        step = steps0 + done
+        recorded = rec >= 0 and rec_every > 0 and step % rec_every == 0
+        want_e = recorded or (energy_last and done == nmax)
+        pair_forces(pos, vel, omega, radius, inv_mass, start, pj, prow, spring, fpair, epair,
+                    rows, width, dt, want_e, theta, shape_of, vstart, verts, normals, rounding)
+        if done < nmax:  # a next step in this call: its kick and drift in the same pass
+            drifted = sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass,
+                                     inv_inertia, kind, start, rstart, rev, fpair, force,
+                                     torque, gravity, drag, dt, width, fix_x, fix_rot,
+                                     pos_at_build, is_big, thr2, thr2_big, shape_of,
+                                     theta_at_build, terms, recorded, rec, stash)
+        else:
+            sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev, fpair,
+                     force, torque, gravity, drag, half_dt, fix_x, fix_rot)
+            if rec >= 0:
+                stash[0] = pos[rec, 0]
+                stash[1] = pos[rec, 1]
+                stash[2] = vel[rec, 0]
+                stash[3] = vel[rec, 1]
+                stash[4] = omega[rec]
+                stash[5] = theta[rec]
+        if rec >= 0:
+            k = done - 1
+            out[k, ROW_STEP] = step
+            out[k, ROW_T] = t_start + step * dt
+            out[k, ROW_X] = stash[0]
+            out[k, ROW_Y] = stash[1]
+            out[k, ROW_VX] = stash[2]
+            out[k, ROW_VY] = stash[3]
+            out[k, ROW_OMEGA] = stash[4]
+            out[k, ROW_THETA] = stash[5]
+            out[k, ROW_FX] = force[rec, 0]
+            out[k, ROW_FY] = force[rec, 1]
+            out[k, ROW_TORQUE] = torque[rec]
+            if recorded:
+                if drifted >= 0:
+                    ek, ep, ee = energy_sums(terms, kind, inv_inertia, epair)
+                else:
+                    ek, ep, ee = energies(pos, vel, omega, mass, inv_inertia, kind, gravity,
+                                          epair)
+                out[k, ROW_EKIN] = ek
+                out[k, ROW_EPOT] = ep
+                out[k, ROW_EEL] = ee
+                if n_regions > 0:
+                    reg = region_forces(rec, start, rstart, rev, fpair, feature_region,
+                                        n_regions)
+                    for r in range(n_regions):
+                        out[k, ROW_COLUMNS + 2 * r] = reg[r, 0]
+                        out[k, ROW_COLUMNS + 2 * r + 1] = reg[r, 1]
+    return done, False

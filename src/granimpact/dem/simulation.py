@@ -153,12 +153,21 @@ class Simulation:
             nsteps = int(nsteps) - 1
         return self._steps(nsteps, writers, stops)
 
-    def _steps(self, nsteps: int, writers: Sequence, stops: Sequence) -> str | None:
-        s = self.state
+    def _thresholds(self) -> tuple[float, float]:
         # A pair is missed only if its two bodies together moved more than its skin: small
         # bodies may move skin/2 each, a large body skin_big - skin/2.
-        thr2 = (0.5 * self.search.skin) ** 2
-        thr2_big = (self.search.skin_big - 0.5 * self.search.skin) ** 2
+        return (0.5 * self.search.skin) ** 2, (self.search.skin_big - 0.5 * self.search.skin) ** 2
+
+    def _steps(self, nsteps: int, writers: Sequence, stops: Sequence) -> str | None:
+        plan = _RowPlan.of(writers, stops)
+        if plan is None:
+            return self._steps_each(nsteps, writers, stops)
+        return self._steps_fused(int(nsteps), writers, stops, plan)
+
+    def _steps_each(self, nsteps: int, writers: Sequence, stops: Sequence) -> str | None:
+        """One step at a time, every trigger asked on every step (any writer or stop)."""
+        s = self.state
+        thr2, thr2_big = self._thresholds()
         actions = bool(writers) or bool(stops)
         for _ in range(int(nsteps)):
             moved = kernels.kick_drift(s.pos, s.vel, s.omega, s.theta, self.inv_mass,
@@ -184,6 +193,110 @@ class Simulation:
             if reason is not None:
                 return reason
         return None
+
+    def _time_of(self, step: int) -> float:
+        return self.t_start + step * self.dt
+
+    def _steps_fused(self, nsteps: int, writers, stops, plan: "_RowPlan") -> str | None:
+        """Segments of steps in one kernel call each (`kernels.advance`), the same steps as
+        `_steps_each` to the bit: a segment ends where a writer or stop that needs the whole
+        state fires (their triggers say when: ``peek``), at the health checks and at a
+        rebuild; the writers and stops that read one body's row (``takes_rows``,
+        ``reads_recorder``) get the rows recorded on the way. When one of those stops the run
+        inside a segment, the segment is run again from its start up to that step."""
+        s = self.state
+        others_w = [w for w in writers if w not in plan.takers]
+        others_s = [c for c in stops if c not in plan.row_stops]
+        end = self.steps + nsteps
+        while self.steps < end:
+            s0 = self.steps
+            stop_at = end
+            if self.check_every:
+                stop_at = min(stop_at, (s0 // self.check_every + 1) * self.check_every)
+            for a in (*others_w, *others_s):
+                stop_at = min(stop_at, a.trigger.peek(s0 + 1, self._time_of))
+            n = stop_at - s0
+            fw = [w for w in others_w if w.trigger.peek(stop_at, self._time_of) == stop_at]
+            fs = [c for c in others_s if c.trigger.peek(stop_at, self._time_of) == stop_at]
+            energy_last = any(getattr(a, "needs_energy", True) for a in (*fw, *fs))
+            mark = self._mark() if plan.row_stops else None
+            rows = np.zeros((n, kernels.ROW_COLUMNS + 2 * plan.n_regions)) if plan.index >= 0 else None
+            self._advance(n, plan, rows, energy_last)
+            # rows of the segment's steps before its last: the row readers only
+            for k in range(n - 1 if rows is not None else 0):
+                reason = plan.feed(self, rows[k])
+                if reason is not None:
+                    self._back_to(mark, s0 + k + 1, plan)
+                    return reason
+            if self.check_every and self.steps % self.check_every == 0:
+                self.check_health()
+            # the last step: everything that fires, in the given order
+            last = rows[n - 1].tolist() if rows is not None else None
+            for w in writers:
+                if w in plan.takers:
+                    plan.give(self, w, last)
+                elif w in fw and w.trigger(self.steps, s.time):
+                    w.write(self)
+            reason = None
+            for c in stops:
+                if c in plan.row_stops:
+                    r = c.check(self) if plan.recorded(self.steps) else None
+                elif c in fs and c.trigger(self.steps, s.time):
+                    r = c.check(self)
+                else:
+                    r = None
+                reason = reason if reason is not None else r
+            if reason is not None:
+                return reason
+        return None
+
+    def _advance(self, n: int, plan: "_RowPlan", rows, energy_last: bool) -> None:
+        """``n`` steps through `kernels.advance`, rebuilding the contact list when it asks."""
+        s = self.state
+        thr2, thr2_big = self._thresholds()
+        sid, vstart, verts, normals, rounding = self._shape_args
+        out = rows if rows is not None else np.zeros((n, kernels.ROW_COLUMNS + 2 * plan.n_regions))
+        k = 0
+        pending = False
+        while k < n:
+            c = self.clist
+            base = self.steps - 1 if pending else self.steps
+            done, rebuild = kernels.advance(
+                n - k, pending, self.rebuild_every, base, self.t_start, self.dt, self.gravity,
+                self.drag, s.width, s.pos, s.vel, s.omega, s.theta, s.radius, s.mass,
+                self.inv_mass, self.inv_inertia, s.kind, s.force, s.torque, self.fix_x,
+                self.fix_rot, self.is_big, thr2, thr2_big, sid, vstart, verts, normals,
+                rounding, c.start, c.j, self.prow, c.spring, c.fpair, self.epair, c.rstart,
+                c.rev, c.pos_at_build, c.theta_at_build, self.table.rows, plan.index,
+                plan.every, plan.feature_region, plan.n_regions, out[k:], energy_last)
+            self.steps = base + done
+            k += done
+            pending = False
+            if rebuild:
+                self.steps += 1
+                pending = True
+                self._rebuild()
+        s.time = self._time_of(self.steps)
+
+    def _mark(self) -> dict:
+        """What a segment changes, to go back to its start (`_back_to`)."""
+        s = self.state
+        return {"steps": self.steps, "time": s.time, "clist": self.clist, "prow": self.prow,
+                "spring": self.clist.spring.copy(), "epair": self.epair.copy(),
+                **{k: getattr(s, k).copy() for k in ("pos", "vel", "omega", "theta", "force",
+                                                     "torque")}}
+
+    def _back_to(self, mark: dict, step: int, plan: "_RowPlan") -> None:
+        """Go back to ``mark`` and run again up to ``step`` (same steps, same bits)."""
+        s = self.state
+        for k in ("pos", "vel", "omega", "theta", "force", "torque"):
+            getattr(s, k)[...] = mark[k]
+        s.time = mark["time"]
+        self.steps = mark["steps"]
+        self.clist, self.prow = mark["clist"], mark["prow"]
+        self.clist.spring[...] = mark["spring"]
+        self.epair = mark["epair"]
+        self._advance(step - self.steps, plan, None, False)
 
     def fire(self, writers: Sequence = (), stops: Sequence = ()) -> str | None:
         """Call the writers and stop conditions whose triggers fire at the current step (e.g.
@@ -344,3 +457,64 @@ class Simulation:
         self.prow = kernels.pair_rows(s.kind, s.shape_id, self.clist.start, self.clist.j)
         self.steps = int(arrays["steps"])
         self.t_start = float(arrays["t_start"])
+
+
+class _RowPlan:
+    """Which writers and stops of a run read only one body's row, so that `Simulation.run`
+    can step without returning to Python between their firings (see `_steps_fused`)."""
+
+    def __init__(self, takers, row_stops, index, every, n_regions, feature_region):
+        self.takers, self.row_stops = takers, row_stops
+        self.index, self.every, self.n_regions = index, every, n_regions
+        self.feature_region = feature_region
+
+    @classmethod
+    def of(cls, writers, stops) -> "_RowPlan | None":
+        """The plan, or None when a trigger cannot say ahead on which step it fires."""
+        from .writers import ContactWatcher, ImpactRecorder, Periodic
+
+        takers = [w for w in writers if getattr(w, "takes_rows", False)]
+        recorders = [w for w in takers if isinstance(w, ImpactRecorder)]
+        watchers = [w for w in takers if isinstance(w, ContactWatcher)]
+        if len(recorders) > 1 or len(watchers) > 1 or len(takers) != len(recorders) + len(watchers):
+            return None
+        if len({w.index for w in takers}) > 1:
+            return None
+        rec = recorders[0] if recorders else None
+        if rec is not None and not isinstance(rec.trigger, Periodic):
+            return None
+        row_stops = [c for c in stops if getattr(c, "reads_recorder", False)]
+        if any(rec is None or c.rec is not rec or c.trigger is not rec.trigger for c in row_stops):
+            return None
+        for a in (*writers, *stops):
+            if a not in takers and a not in row_stops and not hasattr(a.trigger, "peek"):
+                return None
+        index = takers[0].index if takers else -1
+        n_regions = rec.n_regions if rec is not None else 0
+        if n_regions:
+            fr = np.ascontiguousarray(rec.body.feature_region, dtype=np.int64)
+        else:
+            fr = np.zeros(1, np.int64)
+        return cls(takers, row_stops, index, rec.trigger.period if rec is not None else 0,
+                   n_regions, fr)
+
+    def recorded(self, step: int) -> bool:
+        return self.every > 0 and step % self.every == 0
+
+    def give(self, sim: Simulation, w, row) -> None:
+        """Hand ``row`` (the step's row, a list) to writer ``w`` if its trigger fires."""
+        if w.trigger(int(row[0]), row[1]):
+            w.take(row, sim.gravity)
+
+    def feed(self, sim: Simulation, row_array) -> str | None:
+        """A step inside a segment: its row to the readers, then the recorder's stops."""
+        row = row_array.tolist()
+        for w in self.takers:
+            self.give(sim, w, row)
+        if not self.row_stops or not self.recorded(int(row[0])):
+            return None
+        reason = None
+        for c in self.row_stops:
+            r = c.check(sim)
+            reason = reason if reason is not None else r
+        return reason

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Callable, Protocol
 import numpy as np
 
 from ..io.checkpoint import write_checkpoint
+from . import kernels as K
 
 if TYPE_CHECKING:
     from .simulation import Simulation
@@ -43,6 +44,10 @@ class Periodic:
     def __call__(self, step: int, time: float) -> bool:
         return step % self.period == 0
 
+    def peek(self, step: int, time_of: Callable[[int], float]) -> int:
+        """The first step >= ``step`` on which this trigger fires (it holds no state)."""
+        return -(-int(step) // self.period) * self.period
+
 
 class TimeInterval:
     """Fires on the steps of ``on`` (a trigger) once ``interval`` (tau_c) has passed since the
@@ -58,6 +63,19 @@ class TimeInterval:
             return False
         self.next += self.interval
         return True
+
+    def peek(self, step: int, time_of: Callable[[int], float]) -> int:
+        """The first step >= ``step`` on which a call would fire (``time_of(step)``: the time
+        of a step), without firing; the same test as a call, so the two cannot disagree."""
+        s = self.on.peek(step, time_of)
+        t0, t1 = time_of(0), time_of(1)
+        if t1 > t0:  # jump close to the threshold, then step onto it with the exact test
+            guess = int(math.floor((self.next - TIME_EPS - t0) / (t1 - t0))) - 2
+            if guess > s:
+                s = self.on.peek(guess, time_of)
+        while time_of(s) < self.next - TIME_EPS:
+            s = self.on.peek(s + 1, time_of)
+        return s
 
     def state_dict(self) -> dict:
         return {"next": self.next}
@@ -89,6 +107,21 @@ class StopWhen:
 
 
 # -- the impact's writers --------------------------------------------------------------------
+def body_row(sim: Simulation, index: int, energies: bool = True, regions: bool = False) -> list:
+    """One body's state after the current step in the column layout of the rows that
+    `Simulation.run` records without returning to Python (`kernels.ROW_*`): step, time,
+    position, velocity, omega, theta, force, torque, then the system's energies and (shaped
+    body) the force on each surface region."""
+    s, i = sim.state, index
+    e = sim.energies() if energies else {"e_kin": math.nan, "e_pot": math.nan, "e_el": math.nan}
+    row = [sim.steps, s.time, s.pos[i, 0], s.pos[i, 1], s.vel[i, 0], s.vel[i, 1], s.omega[i],
+           s.theta[i], s.force[i, 0], s.force[i, 1], s.torque[i], e["e_kin"], e["e_pot"],
+           e["e_el"]]
+    if regions:
+        row.extend(sim.region_forces(i).ravel())
+    return row
+
+
 class ContactWatcher:
     """Notes the first step with a nonzero contact force on body ``index``: its time
     ``t_contact`` (tau_c) and the height ``y_ref`` (d) of the body's lowest point then.
@@ -98,6 +131,8 @@ class ContactWatcher:
     writers and stops that use it."""
 
     needs_energy = False
+    #: reads one body's row (`take`): `Simulation.run` can hand it rows recorded in the kernels
+    takes_rows = True
 
     def __init__(self, index: int, radius: float, body=None):
         self.index, self.radius, self.body = int(index), float(radius), body
@@ -108,18 +143,25 @@ class ContactWatcher:
         """Height (d) of the body's lowest point: a disk's bottom, or a shaped body's lowest
         vertex after rotation."""
         s, i = sim.state, self.index
+        return self.lowest_at(s.pos[i, 1], s.theta[i])
+
+    def lowest_at(self, y: float, theta: float) -> float:
+        """`lowest` of the body at centre height y (d) and angle theta (rad)."""
         if self.body is None:
-            return s.pos[i, 1] - self.radius
-        return s.pos[i, 1] + self.body.lowest_point(s.theta[i])
+            return y - self.radius
+        return y + self.body.lowest_point(theta)
 
     def trigger(self, step: int, time: float) -> bool:
         return self.t_contact is None
 
     def write(self, sim: Simulation) -> None:
-        f = sim.state.force[self.index]
-        if f[0] != 0.0 or f[1] != 0.0:
-            self.t_contact = sim.state.time
-            self.y_ref = self.lowest(sim)
+        self.take(body_row(sim, self.index, energies=False), sim.gravity)
+
+    def take(self, row, gravity: float) -> None:
+        """`write` from a body row (`body_row`)."""
+        if row[K.ROW_FX] != 0.0 or row[K.ROW_FY] != 0.0:
+            self.t_contact = row[K.ROW_T]
+            self.y_ref = self.lowest_at(row[K.ROW_Y], row[K.ROW_THETA])
 
 
 class ImpactRecorder:
@@ -127,6 +169,8 @@ class ImpactRecorder:
 
     First contact comes from ``watcher`` (a `ContactWatcher`, checked on every step); without
     one it is noted on the recorded steps only."""
+
+    takes_rows = True  # see `ContactWatcher`
 
     def __init__(self, index: int, radius: float, mass: float, e0: float, trigger: Trigger,
                  watcher: ContactWatcher | None = None, body=None):
@@ -158,20 +202,25 @@ class ImpactRecorder:
     def y_ref(self, value: float | None) -> None:
         self.watcher.y_ref = value
 
+    @property
+    def n_regions(self) -> int:
+        """Surface regions whose forces are recorded (0 for a disk)."""
+        return 0 if self.body is None else len(self.body.region_names)
+
     def write(self, sim: Simulation) -> None:
-        s, i = sim.state, self.index
-        t = s.time
-        y_low = self.watcher.lowest(sim)
+        self.take(body_row(sim, self.index, regions=self.body is not None), sim.gravity)
+
+    def take(self, row, gravity: float) -> None:
+        """`write` from a body row (`body_row`), ``gravity`` in d/tau_c^2."""
         if self._own_watcher and self.watcher.t_contact is None:
-            self.watcher.write(sim)
-        f = s.force[i]
-        e = sim.energies()
-        v = s.vel[i]
-        self.rows.append((t, y_low, -v[1], sim.gravity - f[1] / self.mass, s.pos[i, 0], s.pos[i, 1],
-                          v[0], v[1], s.omega[i], s.theta[i], f[0], f[1], s.torque[i],
-                          e["e_kin"], e["e_el"], e["e_pot"],
-                          self.e0 - (e["e_kin"] + e["e_el"] + e["e_pot"]))
-                         + (tuple(sim.region_forces(i).ravel()) if self.body is not None else ()))
+            self.watcher.take(row, gravity)
+        ek, ep, ee = row[K.ROW_EKIN], row[K.ROW_EPOT], row[K.ROW_EEL]
+        self.rows.append((row[K.ROW_T], self.watcher.lowest_at(row[K.ROW_Y], row[K.ROW_THETA]),
+                          -row[K.ROW_VY], gravity - row[K.ROW_FY] / self.mass, row[K.ROW_X],
+                          row[K.ROW_Y], row[K.ROW_VX], row[K.ROW_VY], row[K.ROW_OMEGA],
+                          row[K.ROW_THETA], row[K.ROW_FX], row[K.ROW_FY], row[K.ROW_TORQUE],
+                          ek, ee, ep, self.e0 - (ek + ee + ep))
+                         + tuple(row[K.ROW_COLUMNS:K.ROW_COLUMNS + 2 * self.n_regions]))
 
     def state_dict(self) -> dict:
         """What a restart needs: the rows so far (an array) and the contact origin."""
@@ -250,6 +299,8 @@ class CheckpointWriter:
 
 # -- the impact's stop conditions --------------------------------------------------------------
 class StopWithoutContact:
+    #: reads only the recorder, on its recorded steps (see `ContactWatcher.takes_rows`)
+    reads_recorder = True
     """Stop when the intruder has not touched the bed by ``t_limit`` (tau_c)."""
 
     reason = "no_contact"
@@ -264,6 +315,8 @@ class StopWithoutContact:
 
 
 class StopAtRest:
+    #: reads only the recorder, on its recorded steps (see `ContactWatcher.takes_rows`)
+    reads_recorder = True
     """Stop when the intruder has moved slower than ``speed`` (d/tau_c) for ``duration``
     (tau_c) after first contact."""
 
@@ -294,6 +347,8 @@ class StopAtRest:
 
 
 class StopAfterContact:
+    #: reads only the recorder, on its recorded steps (see `ContactWatcher.takes_rows`)
+    reads_recorder = True
     """Stop ``t_max`` (tau_c) after first contact (within half a step ``dt``)."""
 
     reason = "t_max"
