@@ -7,6 +7,11 @@ snapshots, checkpoints) and the stop conditions; "driver" is the rest (the Pytho
 Rebuilds and snapshots are averaged over all steps; "driver" includes writing the run file
 at the end.
 
+The shipped driver runs many steps per kernel call (`kernels.advance`: the passes of a step
+are not separate calls there), so by default its kernels show as one part, "fused steps".
+``--driver each`` runs the same impact one step at a time (the per-step driver, the same
+result to the bit) so that each kernel can be timed on its own.
+
     python bench/profile_step.py                       # model 2 and 1, 1 thread
     python bench/profile_step.py --threads 2 --t-max 100 --json
 """
@@ -28,8 +33,8 @@ from granimpact.dem.bed import prepare_bed
 from granimpact.io.runfile import RunWriter
 
 CLOCK = time.perf_counter  # --clock cpu: time.process_time (steadier on a loaded machine, 1 thread)
-PARTS = ("kick_drift", "pair_forces", "sum_kick", "rebuild", "energies", "watcher", "recorder",
-         "snapshot", "checkpoint", "stops", "driver")
+PARTS = ("fused steps", "kick_drift", "pair_forces", "sum_kick", "rebuild", "energies", "watcher",
+         "recorder", "snapshot", "checkpoint", "stops", "driver")
 
 
 class Timers:
@@ -52,7 +57,8 @@ class Timers:
         return fn
 
 
-def profile(model: int, threads: int, t_max: float, cache, snapshots: bool = True) -> dict:
+def profile(model: int, threads: int, t_max: float, cache, snapshots: bool = True,
+            driver: str = "fused") -> dict:
     cfg = ImpactConfig()
     cfg = cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
     cfg.run.t_max = t_max
@@ -71,6 +77,10 @@ def profile(model: int, threads: int, t_max: float, cache, snapshots: bool = Tru
     # the kernels are looked up through the module at each call: patch the module
     for name in ("kick_drift", "pair_forces", "sum_kick"):
         saved.append((kernels, name, tm.wrap(kernels, name, name)))
+    saved.append((kernels, "advance", tm.wrap(kernels, "advance", "fused steps")))
+    if driver == "each":  # no segment plan: the per-step driver
+        saved.append((simulation._RowPlan, "of", simulation._RowPlan.__dict__["of"]))
+        simulation._RowPlan.of = classmethod(lambda cls, writers, stops: None)
     saved.append((simulation.Simulation, "_rebuild",
                    tm.wrap(simulation.Simulation, "_rebuild", "rebuild")))
     saved.append((kernels, "energies", tm.wrap(kernels, "energies", "energies")))
@@ -95,7 +105,8 @@ def profile(model: int, threads: int, t_max: float, cache, snapshots: bool = Tru
     t["snapshot"] = t_snap_close
     t["driver"] = total - sum(t.get(p, 0.0) for p in PARTS if p != "driver")
     ns = {p: 1e9 * t.get(p, 0.0) / ps for p in PARTS}
-    return {"model": model, "threads": threads, "steps": s["steps"], "particles": s["particles"],
+    return {"model": model, "threads": threads, "driver": driver, "steps": s["steps"],
+            "particles": s["particles"],
             "time_s": total, "rebuilds": s["neighbor_builds"],
             "ns_per_particle_step": ns, "total_ns": 1e9 * total / ps,
             "M_particle_steps_per_s": ps / total / 1e6}
@@ -109,19 +120,22 @@ def main(argv=None) -> int:
     ap.add_argument("--t-max", type=float, default=100.0, help="tau_c after first contact")
     ap.add_argument("--no-snapshots", action="store_true", help="no periodic snapshots")
     ap.add_argument("--cache", default=None, help="bed cache folder")
+    ap.add_argument("--driver", choices=("fused", "each"), default="fused",
+                    help="the shipped segment driver, or one step per call (each kernel timed)")
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                     help="wall time, or the process's CPU time (1 thread on a loaded machine)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     a = ap.parse_args(argv)
     global CLOCK
     CLOCK = time.process_time if a.clock == "cpu" else time.perf_counter
-    out = [profile(int(m), a.threads, a.t_max, a.cache, not a.no_snapshots)
+    out = [profile(int(m), a.threads, a.t_max, a.cache, not a.no_snapshots, a.driver)
            for m in a.models.split(",")]
     if a.json:
         print(json.dumps(out))
         return 0
     for r in out:
-        print(f"model {r['model']}, {r['threads']} thread(s), {r['particles']} particles, "
+        print(f"model {r['model']}, {r['threads']} thread(s), {r['driver']} driver, "
+              f"{r['particles']} particles, "
               f"{r['steps']} steps, {r['rebuilds']} rebuilds: {r['total_ns']:.1f} ns per "
               f"particle-step ({r['M_particle_steps_per_s']:.2f} M/s)")
         for p in PARTS:
