@@ -1,7 +1,8 @@
 """Speed benchmark: granimpact against LAMMPS on the paper's impact, side by side.
 
 For each bed (the default 6000 grains, 100 d wide; 200 x 200 d, about 40,000 grains), each
-friction model (1: no tangential spring, 2: with it) and each way of running it:
+friction model (1: static friction, a tangential spring k_t = 0.8 k_n; 2: kinetic friction
+only, k_t = 0) and each way of running it:
 
 * ``kernel``: the intruder recorded every step (with the energies), no snapshots;
 * ``shipped``: as `granimpact impact` runs by default: a run file with snapshots every

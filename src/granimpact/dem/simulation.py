@@ -208,7 +208,9 @@ class Simulation:
         others_w = [w for w in writers if w not in plan.takers]
         others_s = [c for c in stops if c not in plan.row_stops]
         end = self.steps + nsteps
+        mark = None
         while self.steps < end:
+            mark = None  # the last segment's copies go before the next are taken
             s0 = self.steps
             stop_at = end
             if self.check_every:
