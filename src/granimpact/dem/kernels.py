@@ -178,52 +178,101 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring,
         epair[p] = en
 
 
+@nb.njit(inline="always", cache=True)
+def _body_sum(i, radius, start, rstart, rev, fpair):
+    """Contact force (fx, fy) and torque on body i: its own slots, then its reverse slots,
+    each in slot order (a fixed order: no atomics, the same bits for any thread count)."""
+    fx = 0.0
+    fy = 0.0
+    tq = 0.0
+    shift = 0.0
+    tqx = 0.0  # explicit torques of pairs with a shaped body
+    shaped = False
+    for p in range(start[i], start[i + 1]):
+        fx += fpair[p, 0]
+        fy += fpair[p, 1]
+        if fpair[p, 7] != 0.0:
+            tqx += fpair[p, 5]
+            shaped = True
+        else:
+            tq += fpair[p, 3]
+            shift += fpair[p, 4]
+    for q in range(rstart[i], rstart[i + 1]):
+        p = rev[q]
+        fx -= fpair[p, 0]
+        fy -= fpair[p, 1]
+        if fpair[p, 7] != 0.0:
+            tqx += fpair[p, 6]
+            shaped = True
+        else:
+            tq += fpair[p, 3]
+            shift += fpair[p, 4]
+    # torque -(r_i - x/2) ft summed as -r_i sum(ft) + sum(x ft / 2); the shift is 0 with
+    # the radius lever arm
+    tq = tq * -radius[i] + shift
+    if shaped:
+        tq += tqx
+    return fx, fy, tq
+
+
+@nb.njit(inline="always", cache=True)
+def _second_half_kick(i, vel, omega, inv_mass, inv_inertia, fx, fy, tq, gravity, drag, half_dt,
+                      fix_x, fix_rot):
+    im = inv_mass[i]
+    if not fix_x[i]:
+        vel[i, 0] += half_dt * (fx * im - drag * vel[i, 0])
+    vel[i, 1] += half_dt * (fy * im - gravity - drag * vel[i, 1])
+    if not fix_rot[i]:
+        omega[i] += half_dt * (tq * inv_inertia[i] - drag * omega[i])
+
+
+@nb.njit(inline="always", cache=True)
+def _kick_drift_body(i, pos, vel, omega, theta, inv_mass, inv_inertia, force, torque, gravity,
+                     drag, dt, width, pos_at_build, is_big, thr2, thr2_big, shape_of, radius,
+                     theta_at_build, fix_x, fix_rot):
+    """Half kick and drift of mobile body i; 1 if it moved past its rebuild limit, else 0."""
+    half_dt = 0.5 * dt
+    im = inv_mass[i]
+    vx = vel[i, 0] + half_dt * (force[i, 0] * im - drag * vel[i, 0])
+    vy = vel[i, 1] + half_dt * (force[i, 1] * im - gravity - drag * vel[i, 1])
+    w = omega[i] + half_dt * (torque[i] * inv_inertia[i] - drag * omega[i])
+    if fix_x[i]:
+        vx = vel[i, 0]
+    if fix_rot[i]:
+        w = omega[i]
+    vel[i, 0] = vx
+    vel[i, 1] = vy
+    omega[i] = w
+    x = pos[i, 0] + vx * dt
+    if x >= width:
+        x -= width
+    elif x < 0.0:
+        x += width
+    pos[i, 0] = x
+    pos[i, 1] += vy * dt
+    theta[i] += w * dt
+    ddx = min_image(x - pos_at_build[i, 0], width)
+    ddy = pos[i, 1] - pos_at_build[i, 1]
+    lim = thr2_big if is_big[i] else thr2
+    if shape_of[i] >= 0:
+        reach = math.sqrt(ddx * ddx + ddy * ddy) + radius[i] * abs(theta[i] - theta_at_build[i])
+        return 1 if reach * reach > lim else 0
+    return 1 if ddx * ddx + ddy * ddy > lim else 0
+
+
 @nb.njit(parallel=True, cache=True)
 def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev, fpair,
              force, torque, gravity, drag, half_dt, fix_x, fix_rot):
     n = vel.shape[0]
     for i in nb.prange(n):
-        fx = 0.0
-        fy = 0.0
-        tq = 0.0
-        shift = 0.0
-        tqx = 0.0  # explicit torques of pairs with a shaped body
-        shaped = False
-        for p in range(start[i], start[i + 1]):
-            fx += fpair[p, 0]
-            fy += fpair[p, 1]
-            if fpair[p, 7] != 0.0:
-                tqx += fpair[p, 5]
-                shaped = True
-            else:
-                tq += fpair[p, 3]
-                shift += fpair[p, 4]
-        for q in range(rstart[i], rstart[i + 1]):
-            p = rev[q]
-            fx -= fpair[p, 0]
-            fy -= fpair[p, 1]
-            if fpair[p, 7] != 0.0:
-                tqx += fpair[p, 6]
-                shaped = True
-            else:
-                tq += fpair[p, 3]
-                shift += fpair[p, 4]
-        # torque -(r_i - x/2) ft summed as -r_i sum(ft) + sum(x ft / 2); the shift is 0 with
-        # the radius lever arm
-        tq = tq * -radius[i] + shift
-        if shaped:
-            tq += tqx
+        fx, fy, tq = _body_sum(i, radius, start, rstart, rev, fpair)
         force[i, 0] = fx
         force[i, 1] = fy
         torque[i] = tq
         if kind[i] == WALL:
             continue
-        im = inv_mass[i]
-        if not fix_x[i]:
-            vel[i, 0] += half_dt * (fx * im - drag * vel[i, 0])
-        vel[i, 1] += half_dt * (fy * im - gravity - drag * vel[i, 1])
-        if not fix_rot[i]:
-            omega[i] += half_dt * (tq * inv_inertia[i] - drag * omega[i])
+        _second_half_kick(i, vel, omega, inv_mass, inv_inertia, fx, fy, tq, gravity, drag,
+                          half_dt, fix_x, fix_rot)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -235,39 +284,13 @@ def kick_drift(pos, vel, omega, theta, inv_mass, inv_inertia, kind, force, torqu
     body's surface moves up to |dx| + R_bound |dtheta|). ``fix_x`` / ``fix_rot`` (per body,
     bool) hold vx / omega at their values (constraints of a shaped intruder)."""
     n = pos.shape[0]
-    half_dt = 0.5 * dt
     moved = 0
     for i in nb.prange(n):
         if kind[i] == WALL:
             continue
-        im = inv_mass[i]
-        vx = vel[i, 0] + half_dt * (force[i, 0] * im - drag * vel[i, 0])
-        vy = vel[i, 1] + half_dt * (force[i, 1] * im - gravity - drag * vel[i, 1])
-        w = omega[i] + half_dt * (torque[i] * inv_inertia[i] - drag * omega[i])
-        if fix_x[i]:
-            vx = vel[i, 0]
-        if fix_rot[i]:
-            w = omega[i]
-        vel[i, 0] = vx
-        vel[i, 1] = vy
-        omega[i] = w
-        x = pos[i, 0] + vx * dt
-        if x >= width:
-            x -= width
-        elif x < 0.0:
-            x += width
-        pos[i, 0] = x
-        pos[i, 1] += vy * dt
-        theta[i] += w * dt
-        ddx = min_image(x - pos_at_build[i, 0], width)
-        ddy = pos[i, 1] - pos_at_build[i, 1]
-        lim = thr2_big if is_big[i] else thr2
-        if shape_of[i] >= 0:
-            reach = math.sqrt(ddx * ddx + ddy * ddy) + radius[i] * abs(theta[i] - theta_at_build[i])
-            if reach * reach > lim:
-                moved += 1
-        elif ddx * ddx + ddy * ddy > lim:
-            moved += 1
+        moved += _kick_drift_body(i, pos, vel, omega, theta, inv_mass, inv_inertia, force,
+                                  torque, gravity, drag, dt, width, pos_at_build, is_big, thr2,
+                                  thr2_big, shape_of, radius, theta_at_build, fix_x, fix_rot)
     return moved
 
 
@@ -378,45 +401,14 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
     half_dt = 0.5 * dt
     moved = 0
     for i in nb.prange(n):
-        fx = 0.0
-        fy = 0.0
-        tq = 0.0
-        shift = 0.0
-        tqx = 0.0
-        shaped = False
-        for p in range(start[i], start[i + 1]):
-            fx += fpair[p, 0]
-            fy += fpair[p, 1]
-            if fpair[p, 7] != 0.0:
-                tqx += fpair[p, 5]
-                shaped = True
-            else:
-                tq += fpair[p, 3]
-                shift += fpair[p, 4]
-        for q in range(rstart[i], rstart[i + 1]):
-            p = rev[q]
-            fx -= fpair[p, 0]
-            fy -= fpair[p, 1]
-            if fpair[p, 7] != 0.0:
-                tqx += fpair[p, 6]
-                shaped = True
-            else:
-                tq += fpair[p, 3]
-                shift += fpair[p, 4]
-        tq = tq * -radius[i] + shift
-        if shaped:
-            tq += tqx
+        fx, fy, tq = _body_sum(i, radius, start, rstart, rev, fpair)
         force[i, 0] = fx
         force[i, 1] = fy
         torque[i] = tq
         if kind[i] == WALL:
             continue
-        im = inv_mass[i]
-        if not fix_x[i]:
-            vel[i, 0] += half_dt * (fx * im - drag * vel[i, 0])
-        vel[i, 1] += half_dt * (fy * im - gravity - drag * vel[i, 1])
-        if not fix_rot[i]:
-            omega[i] += half_dt * (tq * inv_inertia[i] - drag * omega[i])
+        _second_half_kick(i, vel, omega, inv_mass, inv_inertia, fx, fy, tq, gravity, drag,
+                          half_dt, fix_x, fix_rot)
         if want_terms:
             terms[i, 0] = 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
             if inv_inertia[i] > 0:
@@ -429,34 +421,10 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
             stash[3] = vel[i, 1]
             stash[4] = omega[i]
             stash[5] = theta[i]
-        # the next step's half kick and drift (`kick_drift`)
-        vx = vel[i, 0] + half_dt * (force[i, 0] * im - drag * vel[i, 0])
-        vy = vel[i, 1] + half_dt * (force[i, 1] * im - gravity - drag * vel[i, 1])
-        w = omega[i] + half_dt * (torque[i] * inv_inertia[i] - drag * omega[i])
-        if fix_x[i]:
-            vx = vel[i, 0]
-        if fix_rot[i]:
-            w = omega[i]
-        vel[i, 0] = vx
-        vel[i, 1] = vy
-        omega[i] = w
-        x = pos[i, 0] + vx * dt
-        if x >= width:
-            x -= width
-        elif x < 0.0:
-            x += width
-        pos[i, 0] = x
-        pos[i, 1] += vy * dt
-        theta[i] += w * dt
-        ddx = min_image(x - pos_at_build[i, 0], width)
-        ddy = pos[i, 1] - pos_at_build[i, 1]
-        lim = thr2_big if is_big[i] else thr2
-        if shape_of[i] >= 0:
-            reach = math.sqrt(ddx * ddx + ddy * ddy) + radius[i] * abs(theta[i] - theta_at_build[i])
-            if reach * reach > lim:
-                moved += 1
-        elif ddx * ddx + ddy * ddy > lim:
-            moved += 1
+        # the next step's half kick and drift
+        moved += _kick_drift_body(i, pos, vel, omega, theta, inv_mass, inv_inertia, force,
+                                  torque, gravity, drag, dt, width, pos_at_build, is_big, thr2,
+                                  thr2_big, shape_of, radius, theta_at_build, fix_x, fix_rot)
     return moved
 
 
