@@ -7,6 +7,11 @@ One time step of velocity Verlet is three passes:
 3. `sum_kick`: each body sums its own slots and its reverse slots in a fixed order, then
    v += a dt/2. No atomics, so results do not depend on thread scheduling.
 
+`advance` runs many steps in one call; between two of its steps, 3 and the next step's 1
+are one pass (`sum_kick_drift`). The per-body parts (`_body_sum`, `_second_half_kick`,
+`_kick_drift_body`) are shared, so the fused and the separate passes make the same
+operations in the same order.
+
 A pair with a shaped body (spheropolygon, ``shape_of >= 0``) takes its overlap, normal and
 lever arms from `contact_polygon` and then runs the same `contact_force` on them; its slot
 carries each member's torque explicitly (the moment of the normal force about the body's
