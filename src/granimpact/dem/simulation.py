@@ -404,18 +404,22 @@ class Simulation:
         ct = contacts if contacts is not None else self.contacts()
         i, j = ct["i"], ct["j"]
         fmag = np.hypot(ct["fx"], ct["fy"])
-        load = np.zeros(s.n)
-        np.add.at(load, i, fmag)
-        np.add.at(load, j, fmag)
+        # bincount adds in input order from 0, as np.add.at over i and then j would, so the
+        # sums keep their bits; it is many times faster
+        both = np.concatenate([i, j]).astype(np.int64)
+        load = np.bincount(both, weights=np.concatenate([fmag, fmag]), minlength=s.n)
         sig = np.zeros((s.n, 3))
         n = np.stack([ct["nx"], ct["ny"]], axis=1)
         f = np.stack([ct["fx"], ct["fy"]], axis=1)
+        comps = [[], [], []]
         for idx, sign in ((i, -1.0), (j, 1.0)):
             b = sign * (s.radius[idx] - 0.5 * ct["overlap"])[:, None] * n  # centre -> contact
             fb = -sign * f  # force on this body: +f on i, -f on j
-            np.add.at(sig[:, 0], idx, -b[:, 0] * fb[:, 0])
-            np.add.at(sig[:, 1], idx, -b[:, 1] * fb[:, 1])
-            np.add.at(sig[:, 2], idx, -0.5 * (b[:, 0] * fb[:, 1] + b[:, 1] * fb[:, 0]))
+            comps[0].append(-b[:, 0] * fb[:, 0])
+            comps[1].append(-b[:, 1] * fb[:, 1])
+            comps[2].append(-0.5 * (b[:, 0] * fb[:, 1] + b[:, 1] * fb[:, 0]))
+        for c in range(3):
+            sig[:, c] = np.bincount(both, weights=np.concatenate(comps[c]), minlength=s.n)
         sig /= (np.pi * s.radius**2)[:, None]
         return load, sig
 
