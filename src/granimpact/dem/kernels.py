@@ -8,8 +8,7 @@ One time step of velocity Verlet is three passes:
    v += a dt/2. No atomics, so results do not depend on thread scheduling.
 
 `advance` runs many steps in one call; between two of its steps, 3 and the next step's 1
-are one pass (`sum_kick_drift`). The per-body parts (`_body_sum`, `_second_half_kick`,
-`_kick_drift_body`) are shared, so the fused and the separate passes make the same
+are one pass (`sum_kick_drift`). The per-body parts (`_sum_kick_body`, `_kick_drift_body`) are shared, so the fused and the separate passes make the same
 operations in the same order.
 
 A pair with a shaped body (spheropolygon, ``shape_of >= 0``) takes its overlap, normal and
@@ -221,14 +220,34 @@ def _body_sum(i, radius, start, rstart, rev, fpair):
 
 
 @nb.njit(inline="always", cache=True)
-def _second_half_kick(i, vel, omega, inv_mass, inv_inertia, fx, fy, tq, gravity, drag, half_dt,
-                      fix_x, fix_rot):
+def _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev,
+                   fpair, force, torque, gravity, drag, half_dt, fix_x, fix_rot):
+    """Body i's force and torque into ``force`` / ``torque``, then its second half kick;
+    False for a wall particle (fixed: no kick)."""
+    fx, fy, tq = _body_sum(i, radius, start, rstart, rev, fpair)
+    force[i, 0] = fx
+    force[i, 1] = fy
+    torque[i] = tq
+    if kind[i] == WALL:
+        return False
     im = inv_mass[i]
     if not fix_x[i]:
         vel[i, 0] += half_dt * (fx * im - drag * vel[i, 0])
     vel[i, 1] += half_dt * (fy * im - gravity - drag * vel[i, 1])
     if not fix_rot[i]:
         omega[i] += half_dt * (tq * inv_inertia[i] - drag * omega[i])
+    return True
+
+
+@nb.njit(inline="always", cache=True)
+def _stash_body(b, pos, vel, omega, theta, stash):
+    """Body b's position, velocity, omega and theta into ``stash`` (the recorded row)."""
+    stash[0] = pos[b, 0]
+    stash[1] = pos[b, 1]
+    stash[2] = vel[b, 0]
+    stash[3] = vel[b, 1]
+    stash[4] = omega[b]
+    stash[5] = theta[b]
 
 
 @nb.njit(inline="always", cache=True)
@@ -270,14 +289,8 @@ def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev
              force, torque, gravity, drag, half_dt, fix_x, fix_rot):
     n = vel.shape[0]
     for i in nb.prange(n):
-        fx, fy, tq = _body_sum(i, radius, start, rstart, rev, fpair)
-        force[i, 0] = fx
-        force[i, 1] = fy
-        torque[i] = tq
-        if kind[i] == WALL:
-            continue
-        _second_half_kick(i, vel, omega, inv_mass, inv_inertia, fx, fy, tq, gravity, drag,
-                          half_dt, fix_x, fix_rot)
+        _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev,
+                       fpair, force, torque, gravity, drag, half_dt, fix_x, fix_rot)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -406,26 +419,17 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
     half_dt = 0.5 * dt
     moved = 0
     for i in nb.prange(n):
-        fx, fy, tq = _body_sum(i, radius, start, rstart, rev, fpair)
-        force[i, 0] = fx
-        force[i, 1] = fy
-        torque[i] = tq
-        if kind[i] == WALL:
+        if not _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start,
+                              rstart, rev, fpair, force, torque, gravity, drag, half_dt, fix_x,
+                              fix_rot):
             continue
-        _second_half_kick(i, vel, omega, inv_mass, inv_inertia, fx, fy, tq, gravity, drag,
-                          half_dt, fix_x, fix_rot)
         if want_terms:
             terms[i, 0] = 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
             if inv_inertia[i] > 0:
                 terms[i, 1] = 0.5 * omega[i] ** 2 / inv_inertia[i]
             terms[i, 2] = mass[i] * gravity * pos[i, 1]
         if i == rec:
-            stash[0] = pos[i, 0]
-            stash[1] = pos[i, 1]
-            stash[2] = vel[i, 0]
-            stash[3] = vel[i, 1]
-            stash[4] = omega[i]
-            stash[5] = theta[i]
+            _stash_body(i, pos, vel, omega, theta, stash)
         # the next step's half kick and drift
         moved += _kick_drift_body(i, pos, vel, omega, theta, inv_mass, inv_inertia, force,
                                   torque, gravity, drag, dt, width, pos_at_build, is_big, thr2,
@@ -507,12 +511,7 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
             sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev, fpair,
                      force, torque, gravity, drag, half_dt, fix_x, fix_rot)
             if rec >= 0:
-                stash[0] = pos[rec, 0]
-                stash[1] = pos[rec, 1]
-                stash[2] = vel[rec, 0]
-                stash[3] = vel[rec, 1]
-                stash[4] = omega[rec]
-                stash[5] = theta[rec]
+                _stash_body(rec, pos, vel, omega, theta, stash)
         if rec >= 0:
             k = done - 1
             out[k, ROW_STEP] = step

@@ -88,18 +88,21 @@ class Simulation:
             new = np.zeros(s.n, bool)
             new[: min(len(old), s.n)] = old[: s.n]
             setattr(self, name, new)
-        self.clist = self.search.build(s, self.clist)
-        self.prow = kernels.pair_rows(s.kind, s.shape_id, self.clist.start, self.clist.j)
+        self._use_list(self.search.build(s, self.clist))
         if history is not None:
             self.history_dropped = place_history(self.clist, history)
         self.epair = np.zeros(self.clist.n_pairs)
         # forces of the current state: springs must not advance (no time passes here)
         self._forces(want_energy=True, spring_dt=0.0)
 
-    def _rebuild(self) -> None:
+    def _use_list(self, clist) -> None:
+        """Make ``clist`` the contact list, with its per-slot parameter rows."""
         s = self.state
-        self.clist = self.search.build(s, self.clist)
-        self.prow = kernels.pair_rows(s.kind, s.shape_id, self.clist.start, self.clist.j)
+        self.clist = clist
+        self.prow = kernels.pair_rows(s.kind, s.shape_id, clist.start, clist.j)
+
+    def _rebuild(self) -> None:
+        self._use_list(self.search.build(self.state, self.clist))
         self.epair = np.zeros(self.clist.n_pairs)
 
     def _forces(self, want_energy: bool, half_dt: float = 0.0, spring_dt: float | None = None) -> None:
@@ -208,7 +211,6 @@ class Simulation:
         others_w = [w for w in writers if w not in plan.takers]
         others_s = [c for c in stops if c not in plan.row_stops]
         end = self.steps + nsteps
-        mark = None
         while self.steps < end:
             mark = None  # the last segment's copies go before the next are taken
             s0 = self.steps
@@ -457,10 +459,10 @@ class Simulation:
                 continue
             v = arrays[f.name]
             setattr(s, f.name, np.array(v) if isinstance(getattr(s, f.name), np.ndarray) else type(getattr(s, f.name))(v))
-        self.clist = ContactList(**{f.name: (np.array(arrays[f.name]) if f.name != "builds"
-                                             else int(arrays[f.name])) for f in fields(ContactList)})
+        self._use_list(ContactList(**{f.name: (np.array(arrays[f.name]) if f.name != "builds"
+                                               else int(arrays[f.name]))
+                                      for f in fields(ContactList)}))
         self.epair = np.array(arrays["epair"])
-        self.prow = kernels.pair_rows(s.kind, s.shape_id, self.clist.start, self.clist.j)
         self.steps = int(arrays["steps"])
         self.t_start = float(arrays["t_start"])
 
