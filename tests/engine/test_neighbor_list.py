@@ -43,16 +43,20 @@ def brute_force(s, skin, skin_big, big_radius):
     return {(int(i), int(j)) for i, j in zip(*np.nonzero(near))}
 
 
-@pytest.mark.parametrize("seed,skin", [(0, 0.3), (1, 0.1), (2, 1.0)])
-def test_cell_list_finds_exactly_the_pairs_within_the_cut(seed, skin):
-    s = random_system(seed=seed)
+# widths: 8 cell columns, and 3 and 2 (with 2 the grid falls back to one column: the half
+# stencil needs three distinct columns)
+@pytest.mark.parametrize("seed,skin,width,n", [(0, 0.3, 12.3, 600), (1, 0.1, 12.3, 600),
+                                              (2, 1.0, 12.3, 600), (3, 0.3, 4.6, 250),
+                                              (4, 0.3, 3.2, 180)])
+def test_cell_list_finds_exactly_the_pairs_within_the_cut(seed, skin, width, n):
+    s = random_system(n=n, width=width, seed=seed)
     search = NeighborSearch(skin=skin, skin_big=max(1.0, skin), big_radius=1.5)
     c = search.build(s)
     rows = [c.j[c.start[i]:c.start[i + 1]] for i in range(s.n)]
     assert all(np.all(np.diff(r) > 0) for r in rows)  # sorted, no duplicates
     found = {(i, int(j)) for i, r in enumerate(rows) for j in r}
     expected = brute_force(s, search.skin, search.skin_big, search.big_radius)
-    assert len(expected) > 1000  # a dense enough system to exercise every cell neighbour
+    assert len(expected) > 2 * n  # a dense enough system to exercise every cell neighbour
     assert found == expected
     first = c.first()
     for b in range(s.n):

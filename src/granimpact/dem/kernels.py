@@ -139,7 +139,7 @@ def pair_forces(pos, vel, omega, radius, inv_mass, start, pj, prow, spring, fpai
                 epair[p] = en
 
 
-@nb.njit(inline="always", cache=True, fastmath={"contract"})
+@nb.njit(cache=True, fastmath={"contract"})
 def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring, fpair, epair,
                  rows, width, dt, want_energy, shape_of, vstart, verts, normals, rounding):
     """Pair slot p = (i, j) with a shaped member; pairs of two shaped bodies do not interact."""

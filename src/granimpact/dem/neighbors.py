@@ -30,19 +30,13 @@ def _within(pos, radius, i, m, width, skin):
     return dx * dx + dy * dy < cut * cut
 
 
-@nb.njit(inline="always", cache=True)
-def _within_big(pos, radius, i, m, width, skin_big, theta, shape_of, vstart, verts, normals,
-                rounding, core_radius):
-    """`_within` with the large skin; for a shaped member the polygon distance decides (two
-    shaped bodies never interact)."""
-    if not _within(pos, radius, i, m, width, skin_big):
-        return False
-    if shape_of[i] < 0 and shape_of[m] < 0:
-        return True
+@nb.njit(cache=True)
+def _polygon_pair(i, m, pos, radius, width, skin_big, theta, shape_of, vstart, verts, normals,
+                  rounding, core_radius):
+    """Whether a pair within the large skin's circle, one of them shaped, is within the cut
+    by the polygon distance (two shaped bodies never interact)."""
     if shape_of[i] >= 0 and shape_of[m] >= 0:
         return False
-    # two calls rather than a swap: the parallel loop's index may be unsigned, and unifying it
-    # with a signed index would make a float
     if shape_of[i] >= 0:
         return _polygon_cut(i, m, pos, radius, width, skin_big, theta, shape_of, vstart, verts,
                             normals, rounding, core_radius)
@@ -63,94 +57,145 @@ def _polygon_cut(body, disk, pos, radius, width, skin_big, theta, shape_of, vsta
                           radius[disk] + rounding[sid] + skin_big)
 
 
+@nb.njit(parallel=True, cache=True)
+def _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, skin):
+    """The pairs of small bodies within the cut, from a half stencil of cells: each cell
+    with itself and with (+1, 0), (-1, +1), (0, +1), (+1, +1) (x periodic), so that each
+    pair of cells is visited once; with fewer than 3 columns the grid is one column wide.
+    Returns (bound, got, pa, pb): cell c's pairs are (pa, pb)[bound[c]:bound[c] + got[c]],
+    in either order. Every candidate is written and the cursor moves on only for a kept
+    pair: a branch on the distance test mispredicts and cost more than the test."""
+    ncell = ncx * ncy
+    wide = ncx >= 3
+    bound = np.zeros(ncell + 1, np.int64)
+    for cy in range(ncy):
+        for cx in range(ncx):
+            c = cy * ncx + cx
+            nn = 0
+            for seg in range(1, 5):
+                q0, q1 = _stencil(seg, c, cx, cy, ncx, ncy, wide, cell_start)
+                nn += q1 - q0
+            nc = cell_start[c + 1] - cell_start[c]
+            bound[c + 1] = bound[c] + nc * (nc - 1) // 2 + nc * nn
+    pa = np.empty(bound[ncell], np.int32)
+    pb = np.empty(bound[ncell], np.int32)
+    got = np.zeros(ncell, np.int64)
+    for cy in nb.prange(ncy):
+        for cx in range(ncx):
+            c = cy * ncx + cx
+            o = bound[c]
+            s1, e1 = _stencil(1, c, cx, cy, ncx, ncy, wide, cell_start)
+            s2, e2 = _stencil(2, c, cx, cy, ncx, ncy, wide, cell_start)
+            s3, e3 = _stencil(3, c, cx, cy, ncx, ncy, wide, cell_start)
+            s4, e4 = _stencil(4, c, cx, cy, ncx, ncy, wide, cell_start)
+            for qa in range(cell_start[c], cell_start[c + 1]):
+                a = items[qa]
+                xa = pos[a, 0]
+                ya = pos[a, 1]
+                ra = radius[a]
+                wall_a = kind[a] == WALL
+                for seg in range(5):
+                    if seg == 0:  # the later members of the cell (members are in index order)
+                        q0 = qa + 1
+                        q1 = cell_start[c + 1]
+                    elif seg == 1:
+                        q0, q1 = s1, e1
+                    elif seg == 2:
+                        q0, q1 = s2, e2
+                    elif seg == 3:
+                        q0, q1 = s3, e3
+                    else:
+                        q0, q1 = s4, e4
+                    for q in range(q0, q1):
+                        b = items[q]
+                        # the same numbers as `_within` for (min, max): the minimum image is
+                        # odd in dx and the radii are added first
+                        dx = min_image(xa - pos[b, 0], width)
+                        dy = ya - pos[b, 1]
+                        cut = ra + radius[b] + skin
+                        near = dx * dx + dy * dy < cut * cut
+                        pa[o] = a
+                        pb[o] = b
+                        o += np.int64(near & ~(wall_a & (kind[b] == WALL)))
+            got[c] = o - bound[c]
+    return bound, got, pa, pb
+
+
 @nb.njit(inline="always", cache=True)
-def _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cell_items,
-              ncx, ncy, xoffs, skin, skin_big, out, o, theta, shape_of, vstart, verts, normals,
-              rounding, core_radius):
-    """Count the partners j > i of body i and write the first len(out) - o of them into out.
-    Wall-wall pairs never interact and are left out."""
-    cap = out.shape[0] - o
-    c = 0
-    wall_i = kind[i] == WALL
-    if is_big[i]:
-        for m in range(i + 1, pos.shape[0]):
-            if not (wall_i and kind[m] == WALL) and \
-                    _within_big(pos, radius, i, m, width, skin_big, theta, shape_of, vstart,
-                                verts, normals, rounding, core_radius):
-                if c < cap:
-                    out[o + c] = m
-                c += 1
-        return c
-    cell = cell_of[i]
-    cx = cell % ncx
-    cy = cell // ncx
-    for oy in range(-1, 2):
-        yy = cy + oy
-        if yy < 0 or yy >= ncy:
-            continue
-        for ox in xoffs:
-            # ox in [0, ncx): one subtraction wraps the column (no integer division here)
-            xx = cx + ox
-            if xx >= ncx:
-                xx -= ncx
-            cc = yy * ncx + xx
-            # a cell lists its members by increasing index: the partners m > i are its tail
-            q0 = cell_start[cc]
-            for q in range(cell_start[cc + 1] - 1, q0 - 1, -1):
-                m = cell_items[q]
-                if m <= i:
-                    break
-                if not (wall_i and kind[m] == WALL) and _within(pos, radius, i, m, width, skin):
-                    if c < cap:
-                        out[o + c] = m
-                    c += 1
+def _stencil(seg, c, cx, cy, ncx, ncy, wide, cell_start):
+    """Item range of neighbour cell ``seg`` (1: (+1, 0), 2-4: (-1, +1), (0, +1), (+1, +1))
+    of cell c = (cx, cy); empty where it is off the grid or the same as another."""
+    if seg == 1:
+        if not wide:
+            return 0, 0
+        xx = cx + 1 if cx + 1 < ncx else 0
+        u = cy * ncx + xx
+    else:
+        if cy + 1 >= ncy or (not wide and seg != 3):
+            return 0, 0
+        if seg == 2:
+            xx = cx - 1 if cx > 0 else ncx - 1
+        elif seg == 3:
+            xx = cx
+        else:
+            xx = cx + 1 if cx + 1 < ncx else 0
+        u = (cy + 1) * ncx + xx
+    return cell_start[u], cell_start[u + 1]
+
+
+@nb.njit(cache=True)
+def _big_pairs(pos, radius, kind, width, is_big, bigs, skin_big, theta, shape_of, vstart,
+               verts, normals, rounding, core_radius):
+    """The pairs with a large body, brute force over all bodies: (i, j), i < j."""
+    n = pos.shape[0]
+    pa = np.empty(bigs.shape[0] * n, np.int32)
+    pb = np.empty(bigs.shape[0] * n, np.int32)
+    k = 0
     for b in bigs:
-        if b > i and _within_big(pos, radius, i, b, width, skin_big, theta, shape_of, vstart,
-                                 verts, normals, rounding, core_radius):
-            if c < cap:
-                out[o + c] = b
-            c += 1
-    return c
-
-
-ROW_BUFFER = 24  # partners kept per row in the single-pass build; longer rows use a second pass
+        for m in range(n):
+            if m == b or (is_big[m] and m < b) or (kind[b] == WALL and kind[m] == WALL):
+                continue  # a pair of two large bodies is found once, from the first
+            i = min(b, m)
+            j = max(b, m)
+            # the circle test here, the polygon test as a call: inlined, its code made
+            # the whole loop many times slower even when no body is shaped
+            if _within(pos, radius, i, j, width, skin_big) and (
+                    (shape_of[i] < 0 and shape_of[j] < 0)
+                    or _polygon_pair(i, j, pos, radius, width, skin_big, theta, shape_of,
+                                     vstart, verts, normals, rounding, core_radius)):
+                pa[k] = i
+                pb[k] = j
+                k += 1
+    return pa[:k], pb[:k]
 
 
 @nb.njit(parallel=True, cache=True)
-def _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start, cell_items,
-                ncx, ncy, xoffs, skin, skin_big, theta, shape_of, vstart, verts, normals,
-                rounding, core_radius):
-    n = pos.shape[0]
+def _build_rows(n, bound, got, pa, pb, ba, bb):
+    """The rows of the half list from the cell pairs (`_cell_pairs`) and the pairs with a
+    large body (`_big_pairs`): partners j > i of each body i, sorted by index."""
     counts = np.zeros(n, np.int64)
-    buf = np.empty((n, ROW_BUFFER), np.int32)
-    dummy = np.zeros(0, np.int32)
-    for i in nb.prange(n):
-        if is_big[i]:
-            counts[i] = _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of,
-                                  cell_start, cell_items, ncx, ncy, xoffs, skin, skin_big,
-                                  dummy, 0, theta, shape_of, vstart, verts, normals, rounding,
-                                  core_radius)
-        else:
-            counts[i] = _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of,
-                                  cell_start, cell_items, ncx, ncy, xoffs, skin, skin_big,
-                                  buf[i], 0, theta, shape_of, vstart, verts, normals, rounding,
-                                  core_radius)
+    for c in range(got.shape[0]):
+        for q in range(bound[c], bound[c] + got[c]):
+            counts[min(pa[q], pb[q])] += 1
+    for q in range(ba.shape[0]):
+        counts[ba[q]] += 1
     start = np.zeros(n + 1, np.int64)
     for i in range(n):
         start[i + 1] = start[i] + counts[i]
     pj = np.empty(start[n], np.int32)
+    fill = start[:-1].copy()
+    for c in range(got.shape[0]):
+        for q in range(bound[c], bound[c] + got[c]):
+            i = min(pa[q], pb[q])
+            pj[fill[i]] = max(pa[q], pb[q])
+            fill[i] += 1
+    for q in range(ba.shape[0]):
+        pj[fill[ba[q]]] = bb[q]
+        fill[ba[q]] += 1
     for i in nb.prange(n):
-        o = start[i]
-        c = counts[i]
-        if c <= ROW_BUFFER and not is_big[i]:
-            for a in range(c):
-                pj[o + a] = buf[i, a]
-        else:  # long row: scan again straight into place
-            _scan_row(i, pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
-                      cell_items, ncx, ncy, xoffs, skin, skin_big, pj, o, theta, shape_of, vstart, verts,
-                      normals, rounding, core_radius)
         # insertion sort of the row: partner order fixes the summation order
-        for a in range(o + 1, o + c):
+        o = start[i]
+        for a in range(o + 1, start[i + 1]):
             v = pj[a]
             b = a - 1
             while b >= o and pj[b] > v:
@@ -280,20 +325,22 @@ class NeighborSearch:
         bigs = np.flatnonzero(is_big).astype(np.int64)
         rmax = radius[small_idx].max() if small_idx.size else 0.5
         cs = 2.0 * rmax + self.skin
-        ncx = max(1, int(width // cs))
-        xoffs = np.unique(np.array([(-1) % ncx, 0, 1 % ncx], np.int64))
+        ncx = int(width // cs)
+        if ncx < 3:  # the half stencil needs three distinct columns; else one column
+            ncx = 1
         if small_idx.size:
             ymin = pos[small_idx, 1].min()
             ymax = pos[small_idx, 1].max()
         else:
             ymin = ymax = 0.0
         ncy = int((ymax - ymin) // cs) + 1
-        cell_of, cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
+        _, cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
         t = state.shape_table()
-        start, pj = _build_rows(pos, radius, kind, width, is_big, bigs, cell_of, cell_start,
-                                items, ncx, ncy, xoffs, self.skin, self.skin_big, state.theta,
-                                state.shape_id, t.vstart, t.verts, t.normals, t.rounding,
-                                t.core_radius)
+        cells = _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, self.skin)
+        big = _big_pairs(pos, radius, kind, width, is_big, bigs, self.skin_big, state.theta,
+                         state.shape_id, t.vstart, t.verts, t.normals, t.rounding,
+                         t.core_radius)
+        start, pj = _build_rows(n, *cells, *big)
         if old is not None and len(old.start) <= n + 1:
             spring = _carry_springs(start, pj, old.start, old.j, old.spring)
             builds = old.builds + 1
