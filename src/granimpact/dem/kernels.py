@@ -8,8 +8,8 @@ One time step of velocity Verlet is three passes:
    v += a dt/2. No atomics, so results do not depend on thread scheduling.
 
 `advance` runs many steps in one call; between two of its steps, 3 and the next step's 1
-are one pass (`sum_kick_drift`). The per-body parts (`_sum_kick_body`, `_kick_drift_body`) are shared, so the fused and the separate passes make the same
-operations in the same order.
+are one pass (`sum_kick_drift`). The per-body parts (`_sum_kick_body`, `_kick_drift_body`)
+are shared, so the fused and the separate passes make the same operations in the same order.
 
 A pair with a shaped body (spheropolygon, ``shape_of >= 0``) takes its overlap, normal and
 lever arms from `contact_polygon` and then runs the same `contact_force` on them; its slot

@@ -108,8 +108,9 @@ def _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, skin):
                         q0, q1 = s4, e4
                     for q in range(q0, q1):
                         b = items[q]
-                        # the same numbers as `_within` for (min, max): the minimum image is
-                        # odd in dx and the radii are added first
+                        # `_within` with body a's data held in registers (calling it measured
+                        # 10-30 % slower); the same numbers for (a, b) as for (min, max): the
+                        # minimum image is odd in dx and the radii are added first
                         dx = min_image(xa - pos[b, 0], width)
                         dy = ya - pos[b, 1]
                         cut = ra + radius[b] + skin
@@ -286,6 +287,8 @@ def _reverse(start, pj, n):
 
 @nb.njit(cache=True)
 def _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncell):
+    """The small bodies sorted into cells: (cell_start, items), cell c's members being
+    items[cell_start[c]:cell_start[c + 1]]."""
     n = pos.shape[0]
     cell_of = np.full(n, -1, np.int64)
     counts = np.zeros(ncell + 1, np.int64)
@@ -306,7 +309,7 @@ def _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncell):
         c = cell_of[i]
         items[fill[c]] = i
         fill[c] += 1
-    return cell_of, counts, items
+    return counts, items
 
 
 class NeighborSearch:
@@ -334,7 +337,7 @@ class NeighborSearch:
         else:
             ymin = ymax = 0.0
         ncy = int((ymax - ymin) // cs) + 1
-        _, cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
+        cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
         t = state.shape_table()
         cells = _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, self.skin)
         big = _big_pairs(pos, radius, kind, width, is_big, bigs, self.skin_big, state.theta,
