@@ -4,15 +4,21 @@ For each bed size and method the bed is prepared from scratch (no cache) in a ch
 and its preparation time, integration steps, particle-steps and statistics (surface height,
 bulk packing fraction, coordination, rattlers, kinetic energy per grain at the end, the
 bottom wall's load over the weight) are printed. With ``--impacts`` the v0 = 0.7 impact
-(model 2, D = 10 d, 150 tau_c after contact) is dropped at three positions (x = 0.3, 0.5, 0.7 of the width) on the
-default bed of each method and z_max, the first stop time t_stop (first zero of v_z)
-and the depth at that stop z_stop are given as mean +- standard deviation per method.
+(D = 10 d, 150 tau_c after contact) is dropped at three positions (x = 0.3, 0.5, 0.7 of the
+width, or ``--drops``) on each 6k bed, and z_max, the first stop time t_stop (first zero
+of v_z) and the depth at that stop z_stop are given as mean +- standard deviation per
+method, pooled over the beds of ``--seeds`` (one bed per seed, so that the spread between
+beds of one method is sampled too, not only the spread between drop positions).
+``--models`` picks the friction models (1: k_t = 0.8 k_n, 2: k_t = 0; default 2): a bed is
+settled frictionless and relaxed with its model's friction, so each model has its own beds.
 
 Beds: ``6k`` the default (6000 grains, 100 x 60 d), ``40k`` the restitution study's
 (40,200 grains, 200 x 200 d), ``1m`` 10^6 grains in a 16,667 d wide, 60 d placement region.
 
     python bench/bench_beds.py --sizes 6k 40k --methods settle compact
     python bench/bench_beds.py --impacts --threads 2
+    python bench/bench_beds.py --sizes 6k --models 1 2 --seeds 0 1 2 --impacts \
+        --drops 0.2 0.35 0.5 0.65 0.8
     python bench/bench_beds.py --sizes 6k --write    # also write the tables into bench/README.md
 """
 
@@ -34,27 +40,30 @@ DROPS = (0.3, 0.5, 0.7)
 T_MAX = 150.0  # tau_c after first contact
 
 
-def config(size: str, method: str):
+def config(size: str, method: str, model: int = 2, seed: int = 0):
     from granimpact.config import ImpactConfig, apply_params
 
     n, w, h = BEDS[size]
-    return apply_params(ImpactConfig(), {"bed.n": n, "bed.width": w, "bed.height": h,
-                                         "bed.method": method})
+    cfg = apply_params(ImpactConfig(), {"bed.n": n, "bed.width": w, "bed.height": h,
+                                        "bed.method": method, "bed.seed": seed})
+    return cfg.model_copy(update={"contact": cfg.contact.with_model(model)})
 
 
-def _child_prepare(size: str, method: str, threads: int, cache: str) -> dict:
+def _child_prepare(size: str, method: str, threads: int, cache: str, model: int,
+                   seed: int) -> dict:
     import resource
     import time
 
     from granimpact.dem.bed import prepare_bed
 
-    cfg = config(size, method)
+    cfg = config(size, method, model, seed)
     t0 = time.perf_counter()
     bed = prepare_bed(cfg, cache_dir=cache, threads=threads)
     wall = time.perf_counter() - t0
     s = bed.stats
     n = bed.state.n
-    return {"bed": size, "method": method, "threads": threads, "grains": cfg.bed.n,
+    return {"bed": size, "model": model, "method": method, "seed": seed, "threads": threads,
+            "grains": cfg.bed.n,
             "wall_s": wall, "steps": s["steps"], "particle_steps": n * s["steps"],
             "surface_height": s["surface_height"], "packing_fraction": s["packing_fraction"],
             "coordination": s["coordination"], "rattler_fraction": s["rattler_fraction"],
@@ -62,21 +71,22 @@ def _child_prepare(size: str, method: str, threads: int, cache: str) -> dict:
             "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
-def _child_impacts(method: str, threads: int, cache: str) -> list[dict]:
+def _child_impacts(method: str, threads: int, cache: str, model: int, seed: int,
+                   drops=DROPS) -> list[dict]:
     from granimpact.dem.bed import prepare_bed
     from granimpact.dem.impact import run_impact
 
-    cfg = config("6k", method)
+    cfg = config("6k", method, model, seed)
     bed = prepare_bed(cfg, cache_dir=cache, threads=threads)
     rows = []
-    for x in DROPS:
+    for x in drops:
         c = cfg.model_copy(deep=True)
         c.intruder.x = x
         c.run.t_max = T_MAX  # the stop (t_stop ~ 20-60 tau_c) and 50 tau_c at rest fit
         c.run.snapshot_every = 1e9
         c.run.checkpoint_every = 1e9
         s = run_impact(c, out=None, bed=bed, threads=threads).summary
-        rows.append({"method": method, "x": x, "z_max": s["z_max"], "t_stop": s["t_stop"],
+        rows.append({"model": model, "method": method, "seed": seed, "x": x, "z_max": s["z_max"], "t_stop": s["t_stop"],
                      "z_stop": s.get("z_stop", math.nan), "t_at_z_max": s["t_at_z_max"]})
     return rows
 
@@ -106,22 +116,27 @@ def mean_sd(v):
 def tables(prep: list[dict], drops: list[dict]) -> str:
     lines = []
     if prep:
-        lines += ["| bed | method | threads | grains | wall s | steps | particle-steps | surface d "
-                  "| packing | coordination | rattlers | KE/grain end | wall load / weight |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += ["| bed | model | method | seed | threads | grains | wall s | steps "
+                  "| particle-steps | surface d | packing | coordination | rattlers "
+                  "| KE/grain end | wall load / weight |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in prep:
-            lines.append(f"| {r['bed']} | {r['method']} | {r['threads']} | {r['grains']} | "
+            lines.append(f"| {r['bed']} | {r['model']} | {r['method']} | {r.get('seed', 0)} | "
+                         f"{r['threads']} | {r['grains']} | "
                          f"{r['wall_s']:.0f} | {r['steps']} | {r['particle_steps']:.2e} | "
                          f"{r['surface_height']:.2f} | {r['packing_fraction']:.4f} | "
                          f"{r['coordination']:.3f} | {r['rattler_fraction']:.3f} | "
                          f"{r['ke_final']:.1e} | {r['wall_load_ratio']:.3f} |")
     if drops:
-        lines += ["", "| method | drops (x / L) | z_max (d, to 150 tau_c) | t_stop (tau_c) "
-                  "| z_stop (d) |",
-                  "|---|---|---|---|---|"]
-        for m in dict.fromkeys(r["method"] for r in drops):
-            rs = [r for r in drops if r["method"] == m]
-            lines.append(f"| {m} | {', '.join(str(r['x']) for r in rs)} | "
+        lines += ["", "| model | method | beds (seeds) | drops per bed (x / L) "
+                  "| z_max (d, to 150 tau_c) | t_stop (tau_c) | z_stop (d) |",
+                  "|---|---|---|---|---|---|---|"]
+        for mm in dict.fromkeys((r["model"], r["method"]) for r in drops):
+            rs = [r for r in drops if (r["model"], r["method"]) == mm]
+            seeds = list(dict.fromkeys(r.get("seed", 0) for r in rs))
+            xs = list(dict.fromkeys(r["x"] for r in rs))
+            lines.append(f"| {mm[0]} | {mm[1]} | {', '.join(map(str, seeds))} | "
+                         f"{', '.join(map(str, xs))} | "
                          f"{mean_sd([r['z_max'] for r in rs])} | "
                          f"{mean_sd([r['t_stop'] for r in rs])} | "
                          f"{mean_sd([r.get('z_stop', math.nan) for r in rs])} |")
@@ -151,8 +166,14 @@ def main() -> None:
                     help="beds to prepare (6k, 40k, 1m; see above)")
     ap.add_argument("--methods", nargs="+", default=["settle", "compact"],
                     choices=["settle", "compact"], help="preparation methods")
+    ap.add_argument("--models", nargs="+", type=int, default=[2], choices=[1, 2],
+                    help="friction models (1: static friction, 2: kinetic only)")
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0],
+                    help="bed seeds: one bed per seed (the drops are made on each 6k bed)")
     ap.add_argument("--threads", type=int, default=2, help="numba threads of each child")
-    ap.add_argument("--impacts", action="store_true", help="also the three drops per method")
+    ap.add_argument("--impacts", action="store_true", help="also the drops on each 6k bed")
+    ap.add_argument("--drops", nargs="+", type=float, default=list(DROPS),
+                    help="drop positions, fractions of the bed width (default 0.3 0.5 0.7)")
     ap.add_argument("--cache", default=None,
                     help="bed cache folder (default: a fresh temporary one, so beds are rebuilt)")
     ap.add_argument("--write", action="store_true", help="write the tables into bench/README.md")
@@ -162,22 +183,32 @@ def main() -> None:
     if a.child:
         kind, *rest = a.child
         if kind == "prepare":
-            print(json.dumps(_child_prepare(rest[0], rest[1], int(rest[2]), rest[3])))
+            print(json.dumps(_child_prepare(rest[0], rest[1], int(rest[2]), rest[3],
+                                            int(rest[4]), int(rest[5]))))
         else:
-            print(json.dumps(_child_impacts(rest[0], int(rest[1]), rest[2])))
+            print(json.dumps(_child_impacts(rest[0], int(rest[1]), rest[2], int(rest[3]),
+                                            int(rest[4]), [float(x) for x in rest[5:]])))
         return
     with tempfile.TemporaryDirectory() as tmp:
         cache = a.cache or tmp
         prep = []
         for size in a.sizes:
-            for m in a.methods:
-                r = json.loads(child(["prepare", size, m, a.threads, cache], a.threads))
-                prep.append(r)
-                print(json.dumps(r), file=sys.stderr, flush=True)
+            for model in a.models:
+                for m in a.methods:
+                    for seed in a.seeds:
+                        r = json.loads(child(["prepare", size, m, a.threads, cache, model,
+                                              seed], a.threads))
+                        prep.append(r)
+                        print(json.dumps(r), file=sys.stderr, flush=True)
         drops = []
         if a.impacts:
-            for m in a.methods:
-                drops += json.loads(child(["impacts", m, a.threads, cache], a.threads))
+            for model in a.models:
+                for m in a.methods:
+                    for seed in a.seeds:
+                        got = json.loads(child(["impacts", m, a.threads, cache, model, seed,
+                                                *a.drops], a.threads))
+                        drops += got
+                        print(json.dumps(got), file=sys.stderr, flush=True)
     text = tables(prep, drops)
     print(text, file=sys.stderr)
     if a.json:
