@@ -194,7 +194,8 @@ class BedConfig(_Strict):
         "settle",
         description="bed preparation: 'settle' (random placement, slow settling under drag "
         "settle_drag) or 'compact' (dense geometric packing in O(N), free fall, near-critical "
-        "drag; see docs/beds.md)",
+        "drag: about 10x faster, the same height and packing, but with k_t = 0 its beds let "
+        "an impact penetrate about 4 % less; see docs/beds.md)",
     )
     compact_dt: Float = Field(
         0.05, gt=0.0, le=0.1,
