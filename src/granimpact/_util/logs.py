@@ -40,7 +40,7 @@ def _tell() -> None:
     if not _told.is_set():
         _told.set()
         logging.getLogger(LOGGER + ".dem").info(
-            "compiling the numba kernels (first run on this machine; about 10-60 s, cached "
+            "compiling the numba kernels (first run on this machine; one to two minutes, cached "
             "for the next runs)...")
 
 
