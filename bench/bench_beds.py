@@ -25,6 +25,7 @@ Beds: ``6k`` the default (6000 grains, 100 x 60 d), ``40k`` the restitution stud
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -86,22 +87,24 @@ def _child_impacts(method: str, threads: int, cache: str, model: int, seed: int,
         c.run.snapshot_every = 1e9
         c.run.checkpoint_every = 1e9
         s = run_impact(c, out=None, bed=bed, threads=threads).summary
-        rows.append({"model": model, "method": method, "seed": seed, "x": x, "z_max": s["z_max"], "t_stop": s["t_stop"],
+        rows.append({"model": model, "method": method, "seed": seed, "x": x,
+                     "z_max": s["z_max"], "t_stop": s["t_stop"],
                      "z_stop": s.get("z_stop", math.nan), "t_at_z_max": s["t_at_z_max"]})
     return rows
 
 
-def child(args: list, threads: int) -> str:
-    """Run one job in a child process (its own memory and ``threads`` numba threads);
-    returns its last output line (JSON)."""
+def child(kind: str, threads: int, **job):
+    """Run one job (`_child_prepare` or `_child_impacts` with the keyword arguments ``job``)
+    in a child process with its own memory and ``threads`` numba threads; returns its result."""
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
     src = str(HERE.parent / "src")
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
-    out = subprocess.run([sys.executable, __file__, "--child", *map(str, args)], env=env,
+    spec = json.dumps({"kind": kind, "threads": threads, **job})
+    out = subprocess.run([sys.executable, __file__, "--child", spec], env=env,
                          capture_output=True, text=True, check=False)
     if out.returncode != 0:
-        raise RuntimeError(f"child {args} failed:\n{out.stderr[-3000:]}")
-    return out.stdout.strip().splitlines()[-1]
+        raise RuntimeError(f"child {spec} failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def mean_sd(v):
@@ -121,7 +124,7 @@ def tables(prep: list[dict], drops: list[dict]) -> str:
                   "| KE/grain end | wall load / weight |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in prep:
-            lines.append(f"| {r['bed']} | {r['model']} | {r['method']} | {r.get('seed', 0)} | "
+            lines.append(f"| {r['bed']} | {r['model']} | {r['method']} | {r['seed']} | "
                          f"{r['threads']} | {r['grains']} | "
                          f"{r['wall_s']:.0f} | {r['steps']} | {r['particle_steps']:.2e} | "
                          f"{r['surface_height']:.2f} | {r['packing_fraction']:.4f} | "
@@ -133,7 +136,7 @@ def tables(prep: list[dict], drops: list[dict]) -> str:
                   "|---|---|---|---|---|---|---|"]
         for mm in dict.fromkeys((r["model"], r["method"]) for r in drops):
             rs = [r for r in drops if (r["model"], r["method"]) == mm]
-            seeds = list(dict.fromkeys(r.get("seed", 0) for r in rs))
+            seeds = list(dict.fromkeys(r["seed"] for r in rs))
             xs = list(dict.fromkeys(r["x"] for r in rs))
             lines.append(f"| {mm[0]} | {mm[1]} | {', '.join(map(str, seeds))} | "
                          f"{', '.join(map(str, xs))} | "
@@ -178,37 +181,28 @@ def main() -> None:
                     help="bed cache folder (default: a fresh temporary one, so beds are rebuilt)")
     ap.add_argument("--write", action="store_true", help="write the tables into bench/README.md")
     ap.add_argument("--json", action="store_true", help="print the rows as JSON on stdout")
-    ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
+    ap.add_argument("--child", help=argparse.SUPPRESS)  # one job, as JSON (see `child`)
     a = ap.parse_args()
     if a.child:
-        kind, *rest = a.child
-        if kind == "prepare":
-            print(json.dumps(_child_prepare(rest[0], rest[1], int(rest[2]), rest[3],
-                                            int(rest[4]), int(rest[5]))))
-        else:
-            print(json.dumps(_child_impacts(rest[0], int(rest[1]), rest[2], int(rest[3]),
-                                            int(rest[4]), [float(x) for x in rest[5:]])))
+        job = json.loads(a.child)
+        run = _child_prepare if job.pop("kind") == "prepare" else _child_impacts
+        print(json.dumps(run(**job)))
         return
+    beds = list(itertools.product(a.models, a.methods, a.seeds))
     with tempfile.TemporaryDirectory() as tmp:
         cache = a.cache or tmp
         prep = []
         for size in a.sizes:
-            for model in a.models:
-                for m in a.methods:
-                    for seed in a.seeds:
-                        r = json.loads(child(["prepare", size, m, a.threads, cache, model,
-                                              seed], a.threads))
-                        prep.append(r)
-                        print(json.dumps(r), file=sys.stderr, flush=True)
+            for model, m, seed in beds:
+                prep.append(child("prepare", a.threads, size=size, method=m, cache=cache,
+                                  model=model, seed=seed))
+                print(json.dumps(prep[-1]), file=sys.stderr, flush=True)
         drops = []
-        if a.impacts:
-            for model in a.models:
-                for m in a.methods:
-                    for seed in a.seeds:
-                        got = json.loads(child(["impacts", m, a.threads, cache, model, seed,
-                                                *a.drops], a.threads))
-                        drops += got
-                        print(json.dumps(got), file=sys.stderr, flush=True)
+        for model, m, seed in beds if a.impacts else ():
+            got = child("impacts", a.threads, method=m, cache=cache, model=model, seed=seed,
+                        drops=a.drops)
+            drops += got
+            print(json.dumps(got), file=sys.stderr, flush=True)
     text = tables(prep, drops)
     print(text, file=sys.stderr)
     if a.json:
