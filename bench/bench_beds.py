@@ -116,6 +116,12 @@ def mean_sd(v):
     return f"{m:.2f} +- {sd:.2f}"
 
 
+def stopped(rows) -> int:
+    """How many drops came to a first stop within the run (t_stop and z_stop are their means:
+    an intruder that creeps on without stopping has none)."""
+    return sum(1 for r in rows if r["t_stop"] is not None and not math.isnan(r["t_stop"]))
+
+
 def tables(prep: list[dict], drops: list[dict]) -> str:
     lines = []
     if prep:
@@ -141,7 +147,8 @@ def tables(prep: list[dict], drops: list[dict]) -> str:
             lines.append(f"| {mm[0]} | {mm[1]} | {', '.join(map(str, seeds))} | "
                          f"{', '.join(map(str, xs))} | "
                          f"{mean_sd([r['z_max'] for r in rs])} | "
-                         f"{mean_sd([r['t_stop'] for r in rs])} | "
+                         f"{mean_sd([r['t_stop'] for r in rs])} ({stopped(rs)} of {len(rs)} "
+                         f"stop) | "
                          f"{mean_sd([r.get('z_stop', math.nan) for r in rs])} |")
     return "\n".join(lines)
 

@@ -29,7 +29,7 @@ from ._util.provenance import ENGINE_VERSION
 #: key, so that a changed relaxation never reuses old beds)
 PRELOAD_REVISION = 2
 #: revision of the 'compact' bed preparation (dem.packing; part of its beds' cache key)
-COMPACT_REVISION = 3
+COMPACT_REVISION = 4
 
 
 def _integer(v):
@@ -193,9 +193,9 @@ class BedConfig(_Strict):
     method: Literal["settle", "compact"] = Field(
         "settle",
         description="bed preparation: 'settle' (random placement, slow settling under drag "
-        "settle_drag) or 'compact' (dense geometric packing in O(N), free fall, near-critical "
-        "drag: about 10x faster, the same height and packing, but with k_t = 0 its beds let "
-        "an impact penetrate about 4 % less; see docs/beds.md)",
+        "settle_drag) or 'compact' (placement in O(N), a short fall under settle_drag, "
+        "near-critical drag until at rest: about 6x fewer steps, the same height, packing "
+        "and impact depths for both friction models; see docs/beds.md)",
     )
     compact_dt: Float = Field(
         0.05, gt=0.0, le=0.1,

@@ -109,8 +109,10 @@ def tile_order(pos: np.ndarray, tile: float = 32.0) -> np.ndarray:
 DRAG_DEPTH = 6.0
 #: packing fraction the free fall aims at (the settled beds' bulk 0.84-0.86)
 PHI_SETTLED = 0.85
-#: the free fall lasts this many times the time for the top grain to fall to the settled height
-FALL_MARGIN = 1.2
+#: the fall lasts this many times the top grain's free-fall time to the settled height. It
+#: runs under the settle method's drag, so the grains come down at about its terminal speed
+#: g / bed.settle_drag; for the default bed that takes ~1.6 of these three times
+FALL_TIMES = 3.0
 #: the frictionless damping phase ends when the kinetic energy per grain is below this
 #: multiple of bed.settle_ke: below it a frictionless pile only creeps (bursts of 1e-8 to
 #: 1e-6 m d^2/tau_c^2 for over 1000 tau_c in the default bed) without changing its statistics
@@ -122,8 +124,9 @@ def compacted_state(bed, contact, skin: float = 0.3,
                     history_out: dict | None = None):
     """The 'compact' preparation of ``bed`` (`granimpact.config.BedConfig`), all at the step
     ``bed.compact_dt`` (tau_c): a dense random packing (`random_packing`, overlaps to 0.1 d);
-    a free fall under gravity with friction ``bed.settle_mu`` and no drag, until the top
-    grain could have fallen to the settled height (`PHI_SETTLED`, `FALL_MARGIN`); the drag
+    a fall under gravity with friction ``bed.settle_mu`` and the settle drag
+    ``bed.settle_drag``, for `FALL_TIMES` free-fall times of the top grain to the settled
+    height (`PHI_SETTLED`); the drag
     `DRAG_DEPTH` / ``bed.height`` until at rest: the kinetic energy per grain below
     `COMPACT_KE_FACTOR` x ``bed.settle_ke`` and the floor carrying the weight to within
     `granimpact.dem.preload.LOAD_TOL`; then at least ``bed.relax_time`` with the material's
@@ -164,7 +167,7 @@ def compacted_state(bed, contact, skin: float = 0.3,
     chunk = max(1, int(round(5.0 / bed.compact_dt)))
     h_settled = y_floor + float(np.sum(np.pi * radius[grains] ** 2)) / (PHI_SETTLED * bed.width)
     drop = max(1.0, float(np.max(gpos[:, 1] + 0.5 * diam)) - h_settled)
-    t_fall = FALL_MARGIN * math.sqrt(2.0 * drop / sim.gravity)
+    t_fall = FALL_TIMES * math.sqrt(2.0 * drop / sim.gravity)
 
     ke_rest = COMPACT_KE_FACTOR * bed.settle_ke
 
@@ -185,7 +188,11 @@ def compacted_state(bed, contact, skin: float = 0.3,
                 break
         return ke
 
-    phase(sim, lambda ke: state.time >= t_fall)  # the free fall
+    # the fall under the settle drag: a free fall (no drag) collapses the loose placement
+    # into a bed that holds more lateral stress (sigma_xx / sigma_yy 1.03-1.06 below 12 d,
+    # against 0.96-0.99 settled) and stops a kinetic-friction impact ~4 % shallower
+    sim.drag = bed.settle_drag
+    phase(sim, lambda ke: state.time >= t_fall)
     log["t_fall"] = state.time
     sim.drag = drag
     log["ke_frictionless"] = phase(sim, lambda ke: at_rest(sim, ke))
