@@ -107,11 +107,11 @@ def tile_order(pos: np.ndarray, tile: float = 32.0) -> np.ndarray:
 #: pile (period ~150 tau_c for the 56 d deep default bed at k_n = 4000: 2 omega ~ 0.08); a
 #: stronger drag overdamps that mode and slows the approach to rest, a weaker one lets it ring
 DRAG_DEPTH = 6.0
-#: packing fraction the free fall aims at (the settled beds' bulk 0.84-0.86)
+#: packing fraction the fall aims at (the settled beds' bulk 0.84-0.86)
 PHI_SETTLED = 0.85
 #: the fall lasts this many times the top grain's free-fall time to the settled height. It
 #: runs under the settle method's drag, so the grains come down at about its terminal speed
-#: g / bed.settle_drag; for the default bed that takes ~1.6 of these three times
+#: g / bed.settle_drag; the default bed's top grain needs about 2 of the three at that speed
 FALL_TIMES = 3.0
 #: the frictionless damping phase ends when the kinetic energy per grain is below this
 #: multiple of bed.settle_ke: below it a frictionless pile only creeps (bursts of 1e-8 to
