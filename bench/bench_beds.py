@@ -119,7 +119,7 @@ def mean_sd(v):
 def stopped(rows) -> int:
     """How many drops came to a first stop within the run (t_stop and z_stop are their means:
     an intruder that creeps on without stopping has none)."""
-    return sum(1 for r in rows if r["t_stop"] is not None and not math.isnan(r["t_stop"]))
+    return sum(not math.isnan(r["t_stop"]) for r in rows)
 
 
 def tables(prep: list[dict], drops: list[dict]) -> str:

@@ -163,7 +163,7 @@ def compacted_state(bed, contact, skin: float = 0.3,
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         sim = Simulation(state, _frictionless(bed, contact), dt=bed.compact_dt, skin=skin,
-                         threads=threads)
+                         threads=threads, drag=bed.settle_drag)
     chunk = max(1, int(round(5.0 / bed.compact_dt)))
     h_settled = y_floor + float(np.sum(np.pi * radius[grains] ** 2)) / (PHI_SETTLED * bed.width)
     drop = max(1.0, float(np.max(gpos[:, 1] + 0.5 * diam)) - h_settled)
@@ -191,7 +191,6 @@ def compacted_state(bed, contact, skin: float = 0.3,
     # the fall under the settle drag: a free fall (no drag) collapses the loose placement
     # into a bed that holds more lateral stress (sigma_xx / sigma_yy 1.03-1.06 below 12 d,
     # against 0.96-0.99 settled) and stops a kinetic-friction impact ~4 % shallower
-    sim.drag = bed.settle_drag
     phase(sim, lambda ke: state.time >= t_fall)
     log["t_fall"] = state.time
     sim.drag = drag
