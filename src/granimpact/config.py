@@ -29,7 +29,7 @@ from ._util.provenance import ENGINE_VERSION
 #: key, so that a changed relaxation never reuses old beds)
 PRELOAD_REVISION = 2
 #: revision of the 'compact' bed preparation (dem.packing; part of its beds' cache key)
-COMPACT_REVISION = 4
+COMPACT_REVISION = 5
 
 
 def _integer(v):
@@ -146,7 +146,7 @@ class ContactConfig(_Strict):
 
 
 #: bed fields that only the 'compact' preparation reads (left out of the key of 'settle' beds)
-COMPACT_FIELDS = ("method", "compact_dt")
+COMPACT_FIELDS = ("method", "compact_dt", "compact_damp_dt")
 
 
 class BedConfig(_Strict):
@@ -199,7 +199,13 @@ class BedConfig(_Strict):
     )
     compact_dt: Float = Field(
         0.05, gt=0.0, le=0.1,
-        description="time step of the frictionless phases of method 'compact', in tau_c, in (0, 0.1]",
+        description="time step of the fall and of the relaxation of method 'compact', in "
+        "tau_c, in (0, 0.1]",
+    )
+    compact_damp_dt: Float = Field(
+        0.1, gt=0.0, le=0.1,
+        description="time step of the damping phase of method 'compact' (between the fall "
+        "and the relaxation, frictionless), in tau_c, in (0, 0.1]",
     )
 
     def stored(self) -> dict:

@@ -42,7 +42,8 @@ def test_config_range_and_bed_key():
     plain = _cfg()
     # default beds keep the key they had before the gravity fields existed
     old = config_hash({"bed": plain.bed.model_dump(exclude={"gravity_after", "gravity_ramp",
-                                                              "method", "compact_dt"}),
+                                                              "method", "compact_dt",
+                                                              "compact_damp_dt"}),
                        "contact": plain.contact.model_dump(exclude={"intruder"}),
                        "dt": plain.run.dt, "skin": plain.run.skin, "engine": ENGINE_VERSION})
     assert plain.bed_key() == old

@@ -68,6 +68,8 @@ def test_method_validated_with_its_field_name():
         apply_params(ImpactConfig(), {"bed.method": "lattice"})
     with pytest.raises(InputError, match="bed.compact_dt"):
         apply_params(ImpactConfig(), {"bed.compact_dt": 0.5})
+    with pytest.raises(InputError, match="bed.compact_damp_dt"):
+        apply_params(ImpactConfig(), {"bed.compact_damp_dt": 0.0})
 
 
 def test_bed_key_separates_methods_and_keeps_settle_keys():
@@ -79,6 +81,8 @@ def test_bed_key_separates_methods_and_keeps_settle_keys():
     # compact-only fields do not enter a settle bed's key, and do enter a compact one's
     assert apply_params(settle, {"bed.compact_dt": 0.04}).bed_key() == settle.bed_key()
     assert apply_params(compact, {"bed.compact_dt": 0.04}).bed_key() != compact.bed_key()
+    assert apply_params(settle, {"bed.compact_damp_dt": 0.05}).bed_key() == settle.bed_key()
+    assert apply_params(compact, {"bed.compact_damp_dt": 0.05}).bed_key() != compact.bed_key()
     # a settle bed's stored config has no method fields (bed files stay as before)
     assert "method" not in BedConfig().stored()
     assert BedConfig(method="compact").stored()["method"] == "compact"

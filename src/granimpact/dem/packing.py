@@ -122,17 +122,17 @@ COMPACT_KE_FACTOR = 100.0
 def compacted_state(bed, contact, skin: float = 0.3,
                     threads: int | None = 0, progress=None,
                     history_out: dict | None = None):
-    """The 'compact' preparation of ``bed`` (`granimpact.config.BedConfig`), all at the step
-    ``bed.compact_dt`` (tau_c): a dense random packing (`random_packing`, overlaps to 0.1 d);
-    a fall under gravity with friction ``bed.settle_mu`` and the settle drag
+    """The 'compact' preparation of ``bed`` (`granimpact.config.BedConfig`): a dense random
+    packing (`random_packing`, overlaps to 0.1 d); at the step ``bed.compact_dt`` (tau_c) a
+    fall under gravity with friction ``bed.settle_mu`` and the settle drag
     ``bed.settle_drag``, for `FALL_TIMES` free-fall times of the top grain to the settled
-    height (`PHI_SETTLED`); the drag
-    `DRAG_DEPTH` / ``bed.height`` until at rest: the kinetic energy per grain below
-    `COMPACT_KE_FACTOR` x ``bed.settle_ke`` and the floor carrying the weight to within
-    `granimpact.dem.preload.LOAD_TOL`; then at least ``bed.relax_time`` with the material's
-    own friction and the same drag, until at rest again (each phase ends at
-    ``bed.max_settle_time`` at the latest). Returns (state, log); the final contact
-    history goes into ``history_out`` if given."""
+    height (`PHI_SETTLED`); at the step ``bed.compact_damp_dt``, the drag `DRAG_DEPTH` /
+    ``bed.height`` until at rest: the kinetic energy per grain below `COMPACT_KE_FACTOR` x
+    ``bed.settle_ke`` and the floor carrying the weight to within
+    `granimpact.dem.preload.LOAD_TOL`; then, at ``bed.compact_dt`` again, at least
+    ``bed.relax_time`` with the material's own friction and the same drag, until at rest
+    again (each phase ends at ``bed.max_settle_time`` at the latest). Returns (state, log);
+    the final contact history goes into ``history_out`` if given."""
     import math
     import time
     import warnings
@@ -164,7 +164,6 @@ def compacted_state(bed, contact, skin: float = 0.3,
         warnings.simplefilter("ignore", RuntimeWarning)
         sim = Simulation(state, _frictionless(bed, contact), dt=bed.compact_dt, skin=skin,
                          threads=threads, drag=bed.settle_drag)
-    chunk = max(1, int(round(5.0 / bed.compact_dt)))
     h_settled = y_floor + float(np.sum(np.pi * radius[grains] ** 2)) / (PHI_SETTLED * bed.width)
     drop = max(1.0, float(np.max(gpos[:, 1] + 0.5 * diam)) - h_settled)
     t_fall = FALL_TIMES * math.sqrt(2.0 * drop / sim.gravity)
@@ -175,9 +174,11 @@ def compacted_state(bed, contact, skin: float = 0.3,
         return ke < ke_rest and abs(wall_load_ratio(s) - 1.0) < LOAD_TOL
 
     def phase(s, until, steps=0):
-        """Run chunks (at least ``steps`` steps) until ``until(ke)`` or max_settle_time."""
+        """Run chunks of 5 tau_c (at least ``steps`` steps) until ``until(ke)`` or
+        max_settle_time."""
         ke = math.inf
         done = 0
+        chunk = max(1, int(round(5.0 / s.dt)))
         while state.time < bed.max_settle_time:
             s.run(chunk)
             done += chunk
@@ -193,20 +194,25 @@ def compacted_state(bed, contact, skin: float = 0.3,
     # against 0.96-0.99 settled) and stops a kinetic-friction impact ~4 % shallower
     phase(sim, lambda ke: state.time >= t_fall)
     log["t_fall"] = state.time
-    sim.drag = drag
-    log["ke_frictionless"] = phase(sim, lambda ke: at_rest(sim, ke))
+    # the damping phase at its own (larger) step: the fall has built the bed's structure,
+    # and what is left is the slow approach to rest of a dense pile
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        damp = Simulation(state, _frictionless(bed, contact), dt=bed.compact_damp_dt,
+                          skin=skin, threads=threads, drag=drag, history=sim.history())
+    log["ke_frictionless"] = phase(damp, lambda ke: at_rest(damp, ke))
     log["t_settle"] = state.time
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         relax = Simulation(state, contact, dt=bed.compact_dt, skin=skin, threads=threads,
-                           drag=drag, history=sim.history())
+                           drag=drag, history=damp.history())
     ke = phase(relax, lambda ke: at_rest(relax, ke),
                steps=int(round(bed.relax_time / bed.compact_dt)))
     if history_out is not None:
         history_out.update(relax.history())
     log.update({"ke_final": ke, "settled": bool(at_rest(relax, ke)),
                 "t_total": state.time, "drag": drag, "settle_wall_s": time.perf_counter() - t0,
-                "steps": sim.steps + relax.steps})
+                "steps": sim.steps + damp.steps + relax.steps})
     return state, log
 
 
