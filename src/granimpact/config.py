@@ -194,7 +194,7 @@ class BedConfig(_Strict):
         "settle",
         description="bed preparation: 'settle' (random placement, slow settling under drag "
         "settle_drag) or 'compact' (placement in O(N), a short fall under settle_drag, "
-        "near-critical drag until at rest: about 6x fewer steps, the same height, packing "
+        "near-critical drag until at rest: about 7x fewer steps, the same height, packing "
         "and impact depths for both friction models; see docs/beds.md)",
     )
     compact_dt: Float = Field(
