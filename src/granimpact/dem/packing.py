@@ -159,14 +159,19 @@ def compacted_state(bed, contact, skin: float = 0.3,
     grains = kind == GRAIN
     ng = bed.n
     drag = DRAG_DEPTH / bed.height
-    # the restitution's accuracy at compact_dt does not matter for the packing
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        sim = Simulation(state, _frictionless(bed, contact), dt=bed.compact_dt, skin=skin,
-                         threads=threads, drag=bed.settle_drag)
+    frictionless = _frictionless(bed, contact)
+
+    def simulation(law, dt, drag, history=None):
+        # the restitution's accuracy at these steps does not matter for the packing
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return Simulation(state, law, dt=dt, skin=skin, threads=threads, drag=drag,
+                              history=history)
+
+    fall = simulation(frictionless, bed.compact_dt, bed.settle_drag)
     h_settled = y_floor + float(np.sum(np.pi * radius[grains] ** 2)) / (PHI_SETTLED * bed.width)
     drop = max(1.0, float(np.max(gpos[:, 1] + 0.5 * diam)) - h_settled)
-    t_fall = FALL_TIMES * math.sqrt(2.0 * drop / sim.gravity)
+    t_fall = FALL_TIMES * math.sqrt(2.0 * drop / fall.gravity)
 
     ke_rest = COMPACT_KE_FACTOR * bed.settle_ke
 
@@ -192,27 +197,21 @@ def compacted_state(bed, contact, skin: float = 0.3,
     # the fall under the settle drag: a free fall (no drag) collapses the loose placement
     # into a bed that holds more lateral stress (sigma_xx / sigma_yy 1.03-1.06 below 12 d,
     # against 0.96-0.99 settled) and stops a kinetic-friction impact ~4 % shallower
-    phase(sim, lambda ke: state.time >= t_fall)
+    phase(fall, lambda ke: state.time >= t_fall)
     log["t_fall"] = state.time
     # the damping phase at its own (larger) step: the fall has built the bed's structure,
     # and what is left is the slow approach to rest of a dense pile
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        damp = Simulation(state, _frictionless(bed, contact), dt=bed.compact_damp_dt,
-                          skin=skin, threads=threads, drag=drag, history=sim.history())
+    damp = simulation(frictionless, bed.compact_damp_dt, drag, fall.history())
     log["ke_frictionless"] = phase(damp, lambda ke: at_rest(damp, ke))
     log["t_settle"] = state.time
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        relax = Simulation(state, contact, dt=bed.compact_dt, skin=skin, threads=threads,
-                           drag=drag, history=damp.history())
+    relax = simulation(contact, bed.compact_dt, drag, damp.history())
     ke = phase(relax, lambda ke: at_rest(relax, ke),
                steps=int(round(bed.relax_time / bed.compact_dt)))
     if history_out is not None:
         history_out.update(relax.history())
     log.update({"ke_final": ke, "settled": bool(at_rest(relax, ke)),
                 "t_total": state.time, "drag": drag, "settle_wall_s": time.perf_counter() - t0,
-                "steps": sim.steps + damp.steps + relax.steps})
+                "steps": fall.steps + damp.steps + relax.steps})
     return state, log
 
 
