@@ -29,7 +29,7 @@ from ._util.provenance import ENGINE_VERSION
 #: key, so that a changed relaxation never reuses old beds)
 PRELOAD_REVISION = 2
 #: revision of the 'compact' bed preparation (dem.packing; part of its beds' cache key)
-COMPACT_REVISION = 5
+COMPACT_REVISION = 6
 
 
 def _integer(v):
@@ -203,9 +203,11 @@ class BedConfig(_Strict):
         "tau_c, in (0, 0.1]",
     )
     compact_damp_dt: Float = Field(
-        0.1, gt=0.0, le=0.1,
+        0.2, gt=0.0, le=0.2,
         description="time step of the damping phase of method 'compact' (between the fall "
-        "and the relaxation, frictionless), in tau_c, in (0, 0.1]",
+        "and the relaxation, frictionless), in tau_c, in (0, 0.2]; the phase takes at most "
+        "0.6 of the stability bound of the bed's stiffest contact, so beds with very light "
+        "grains use a smaller step",
     )
 
     def stored(self) -> dict:

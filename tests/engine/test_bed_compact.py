@@ -5,6 +5,7 @@ import pytest
 
 from granimpact.config import ImpactConfig, apply_params
 from granimpact.dem.bed import Bed, bed_path, prepare_bed
+from granimpact.errors import InputError
 
 
 def _cfg(method, n, width, height, **extra):
@@ -65,3 +66,54 @@ def test_compact_matches_settle_statistics(tmp_path):
     assert abs(new["surface_height"] - old["surface_height"]) < 0.5
     assert abs(new["coordination"] - old["coordination"]) < 0.2
     assert new["steps"] < old["steps"] / 3
+
+
+def test_frictionless_phases_do_not_depend_on_kt():
+    """The compact method runs its frictionless phases with k_t = 0 even for model 1: with
+    mu = 0 the Coulomb cap holds every tangential force at 0, so a spring cannot act. A
+    300-grain pile falling with model 1's k_t and mu = 0 must move exactly (to the bit) as
+    with k_t = 0, while its springs do fill (so k_t really enters the spring update)."""
+    from granimpact.dem import packing
+    from granimpact.dem.bed import _frictionless, wall_rows
+    from granimpact.dem.simulation import Simulation
+    from granimpact.dem.state import State
+    from granimpact.kinds import GRAIN, WALL
+
+    cfg = _cfg("compact", 300, 20.0, 20.0)
+    gpos, diam, _ = packing.random_packing(300, 20.0, 0.5, 20.0, 0.2, 0, tol=0.1)
+    wpos, _, _ = wall_rows(cfg.bed)
+    pos = np.concatenate([gpos, wpos])
+    radius = np.concatenate([0.5 * diam, np.full(len(wpos), 0.5)])
+    kind = np.concatenate([np.full(300, GRAIN), np.full(len(wpos), WALL)]).astype(np.int8)
+    law1 = _frictionless(cfg.bed, cfg.contact.with_model(1))
+    runs = []
+    for law in (law1, law1.with_model(2)):
+        st = State(pos=pos.copy(), vel=np.zeros_like(pos), omega=np.zeros(len(pos)),
+                   radius=radius, mass=packing.radius_mass(radius), kind=kind, width=20.0)
+        sim = Simulation(st, law, dt=0.05, threads=1, drag=0.05)
+        sim.run(1500)
+        runs.append(sim)
+    a, b = runs
+    np.testing.assert_array_equal(a.state.pos, b.state.pos)
+    np.testing.assert_array_equal(a.state.vel, b.state.vel)
+    np.testing.assert_array_equal(a.state.omega, b.state.omega)
+    assert np.count_nonzero(a.clist.spring) > 100 and not np.any(b.clist.spring)
+
+
+def test_compact_damping_step_below_stability_of_light_grains():
+    """With grains down to 0.25 d (polydispersity 0.75) the default damping step of 0.2 tau_c
+    is above the stability bound of the lightest pairs: the phase takes a smaller step
+    instead of failing, and the bed comes to rest."""
+    from granimpact.dem.bed import _frictionless
+    from granimpact.dem.simulation import Simulation
+
+    cfg = _cfg("compact", 300, 20.0, 20.0, **{"bed.polydispersity": 0.75})
+    bed = prepare_bed(cfg, use_cache=False, threads=1)
+    s = bed.stats
+    assert s["settled"] and s["damp_dt"] < 0.2
+    # the scenario is real: the engine refuses this bed's pairs at 0.2 tau_c
+    law = _frictionless(cfg.bed, cfg.contact).with_model(2)
+    with pytest.raises(InputError, match="stability bound"):
+        Simulation(bed.state.copy(), law, dt=0.2, threads=1)
+    default = prepare_bed(_cfg("compact", 300, 20.0, 20.0), use_cache=False, threads=1).stats
+    assert default["damp_dt"] == 0.2

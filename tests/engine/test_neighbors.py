@@ -95,3 +95,32 @@ def test_output_in_callback_does_not_change_trajectory(automatic):
 def test_chunked_run_and_threads(automatic):
     assert_same(automatic, simulate(chunks=15))
     assert_same(automatic, simulate(threads=2))
+
+
+def _permuted(state, order):
+    return State(pos=state.pos[order], vel=state.vel[order], omega=state.omega[order],
+                 radius=state.radius[order], mass=state.mass[order], kind=state.kind[order],
+                 width=state.width)
+
+
+def test_scattered_body_order_is_detected(monkeypatch):
+    """The lattice pile in its own (row) order has neighbours a few places apart in memory; a
+    random permutation of the same bodies spreads them over ~0.29 N (the median of |i - j|
+    for two independent uniform indices is (1 - 1/sqrt 2) N); a Simulation warns about it."""
+    import granimpact.dem.simulation as simulation
+    from granimpact.dem.neighbors import NeighborSearch, pair_index_span
+
+    s = State(**lattice_system(n=2000, width=40.0, seed=2, vscale=0.0))
+    shuffled = _permuted(s, np.random.default_rng(0).permutation(s.n))
+    ordered_span = pair_index_span(NeighborSearch().build(s))
+    scattered_span = pair_index_span(NeighborSearch().build(shuffled))
+    assert ordered_span <= 2 * 40  # within two rows of 40 d
+    assert 0.2 * s.n < scattered_span < 0.4 * s.n
+    monkeypatch.setattr(simulation, "ORDER_CHECK_BODIES", 1000)
+    with pytest.warns(RuntimeWarning, match="spatial order"):
+        Simulation(shuffled, CFG, dt=0.02, gravity=0.02, threads=1)
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        Simulation(s, CFG, dt=0.02, gravity=0.02, threads=1)
+    assert not [w for w in caught if "spatial order" in str(w.message)]

@@ -248,6 +248,14 @@ def _place(start, pj, spring, hi, hj, hs):
     return missing
 
 
+def pair_index_span(clist: ContactList) -> float:
+    """Median of |i - j| over the listed pairs: small (tens to a few hundred) when bodies that
+    are neighbours in space are near each other in memory, about 0.29 N for a random order."""
+    if clist.n_pairs == 0:
+        return 0.0
+    return float(np.median(np.abs(clist.j.astype(np.int64) - clist.first())))
+
+
 def pair_history(clist: ContactList) -> dict:
     """The pairs with a nonzero tangential spring: {"i", "j" (int32, i < j), "spring" (P, 2),
     in d}; the list-independent form of the contact history."""

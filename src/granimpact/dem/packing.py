@@ -113,6 +113,10 @@ PHI_SETTLED = 0.85
 #: runs under the settle method's drag, so the grains come down at about its terminal speed
 #: g / bed.settle_drag; the default bed's top grain needs about 2 of the three at that speed
 FALL_TIMES = 3.0
+#: the damping phase's step is at most this fraction of the stability bound of the bed's
+#: stiffest contact mode: the default bed at bed.compact_damp_dt = 0.2 runs at 0.59 of it,
+#: the largest fraction whose beds were checked against settled ones (impact depths)
+DAMP_DT_FRACTION = 0.6
 #: the frictionless damping phase ends when the kinetic energy per grain is below this
 #: multiple of bed.settle_ke: below it a frictionless pile only creeps (bursts of 1e-8 to
 #: 1e-6 m d^2/tau_c^2 for over 1000 tau_c in the default bed) without changing its statistics
@@ -126,7 +130,8 @@ def compacted_state(bed, contact, skin: float = 0.3,
     packing (`random_packing`, overlaps to 0.1 d); at the step ``bed.compact_dt`` (tau_c) a
     fall under gravity with friction ``bed.settle_mu`` and the settle drag
     ``bed.settle_drag``, for `FALL_TIMES` free-fall times of the top grain to the settled
-    height (`PHI_SETTLED`); at the step ``bed.compact_damp_dt``, the drag `DRAG_DEPTH` /
+    height (`PHI_SETTLED`); at the step ``bed.compact_damp_dt`` (at most `DAMP_DT_FRACTION`
+    of the stability bound), the drag `DRAG_DEPTH` /
     ``bed.height`` until at rest: the kinetic energy per grain below `COMPACT_KE_FACTOR` x
     ``bed.settle_ke`` and the floor carrying the weight to within
     `granimpact.dem.preload.LOAD_TOL`; then, at ``bed.compact_dt`` again, at least
@@ -139,6 +144,7 @@ def compacted_state(bed, contact, skin: float = 0.3,
 
     from ..kinds import GRAIN, WALL
     from .bed import _frictionless, _ke_per_grain, wall_rows
+    from .contact.timestep import pair_masses, timestep_bounds
     from .preload import LOAD_TOL, wall_load_ratio
     from .simulation import Simulation
     from .state import State
@@ -160,6 +166,13 @@ def compacted_state(bed, contact, skin: float = 0.3,
     ng = bed.n
     drag = DRAG_DEPTH / bed.height
     frictionless = _frictionless(bed, contact)
+    if all(frictionless.pair(k).mu == 0.0 for k in ("grain", "wall", "intruder")):
+        # with mu = 0 the Coulomb cap holds every tangential force at 0 whatever k_t is, so
+        # the frictionless phases run the same to the bit with k_t = 0 (model 2's law), which
+        # skips the spring's arithmetic (a tenth of a 40k fall step) and its stiffer mode
+        frictionless = frictionless.with_model(2)
+    damp_dt = min(bed.compact_damp_dt, DAMP_DT_FRACTION
+                  * timestep_bounds(frictionless, pair_masses(state)).stability)
 
     def simulation(law, dt, drag, history=None):
         # the restitution's accuracy at these steps does not matter for the packing
@@ -201,17 +214,24 @@ def compacted_state(bed, contact, skin: float = 0.3,
     log["t_fall"] = state.time
     # the damping phase at its own (larger) step: the fall has built the bed's structure,
     # and what is left is the slow approach to rest of a dense pile
-    damp = simulation(frictionless, bed.compact_damp_dt, drag, fall.history())
+    # each phase's simulation is let go once the next has its springs: a contact list weighs
+    # about as much as the bodies (0.3 GB at 10^6 grains)
+    steps = fall.steps
+    damp = simulation(frictionless, damp_dt, drag, fall.history())
+    del fall
     log["ke_frictionless"] = phase(damp, lambda ke: at_rest(damp, ke))
     log["t_settle"] = state.time
+    log["damp_dt"] = damp_dt
+    steps += damp.steps
     relax = simulation(contact, bed.compact_dt, drag, damp.history())
+    del damp
     ke = phase(relax, lambda ke: at_rest(relax, ke),
                steps=int(round(bed.relax_time / bed.compact_dt)))
     if history_out is not None:
         history_out.update(relax.history())
     log.update({"ke_final": ke, "settled": bool(at_rest(relax, ke)),
                 "t_total": state.time, "drag": drag, "settle_wall_s": time.perf_counter() - t0,
-                "steps": fall.steps + damp.steps + relax.steps})
+                "steps": steps + relax.steps})
     return state, log
 
 

@@ -7,6 +7,7 @@ triggers (`granimpact.dem.writers`); `run` returns why it stopped.
 
 from __future__ import annotations
 
+import warnings
 from typing import Sequence
 
 import numba
@@ -19,8 +20,17 @@ from . import kernels
 from ..kinds import GRAIN
 from .contact import ContactTable
 from .contact.timestep import check_timestep
-from .neighbors import NeighborSearch, pair_history, place_history
+from .neighbors import NeighborSearch, pair_history, pair_index_span, place_history
 from .state import State
+
+
+#: the memory order of the bodies is checked from this many bodies on: below it their data
+#: fits a core's cache and a random order costs nothing (0.97x measured at 6,200 bodies)
+ORDER_CHECK_BODIES = 20_000
+#: a median index distance of the listed pairs above this fraction of the bodies means a
+#: scattered order (random: ~0.29; rows of a bed: its width over N, 0.005 at 40k, 0.017
+#: for a 10^6-grain bed 60 d deep; tiles of 32 d: ~30 bodies)
+ORDER_SPAN_FRACTION = 0.05
 
 
 def set_threads(threads: int | None) -> int:
@@ -89,11 +99,26 @@ class Simulation:
             new[: min(len(old), s.n)] = old[: s.n]
             setattr(self, name, new)
         self._use_list(self.search.build(s, self.clist))
+        self._check_order()
         if history is not None:
             self.history_dropped = place_history(self.clist, history)
         self.epair = np.zeros(self.clist.n_pairs)
         # forces of the current state: springs must not advance (no time passes here)
         self._forces(want_energy=True, spring_dt=0.0)
+
+    def _check_order(self) -> None:
+        """Warn when the bodies are far from a spatial order: the engine keeps the order it is
+        given, and with ~40,000 bodies a random one made each step 3.6x slower."""
+        n = self.state.n
+        if n < ORDER_CHECK_BODIES:
+            return
+        span = pair_index_span(self.clist)
+        if span > ORDER_SPAN_FRACTION * n:
+            warnings.warn(
+                f"the {n} bodies are not in a spatial order (neighbours are a median "
+                f"{span:.0f} places apart in memory): each step can take several times longer; "
+                "list them in a spatial order, e.g. granimpact.dem.packing.tile_order(pos)",
+                RuntimeWarning, stacklevel=3)
 
     def _use_list(self, clist) -> None:
         """Make ``clist`` the contact list, with its per-slot parameter rows."""
