@@ -73,24 +73,16 @@ def test_frictionless_phases_do_not_depend_on_kt():
     mu = 0 the Coulomb cap holds every tangential force at 0, so a spring cannot act. A
     300-grain pile falling with model 1's k_t and mu = 0 must move exactly (to the bit) as
     with k_t = 0, while its springs do fill (so k_t really enters the spring update)."""
-    from granimpact.dem import packing
-    from granimpact.dem.bed import _frictionless, wall_rows
+    from granimpact.dem.bed import _frictionless
+    from granimpact.dem.packing import placed_state
     from granimpact.dem.simulation import Simulation
-    from granimpact.dem.state import State
-    from granimpact.kinds import GRAIN, WALL
 
     cfg = _cfg("compact", 300, 20.0, 20.0)
-    gpos, diam, _ = packing.random_packing(300, 20.0, 0.5, 20.0, 0.2, 0, tol=0.1)
-    wpos, _, _ = wall_rows(cfg.bed)
-    pos = np.concatenate([gpos, wpos])
-    radius = np.concatenate([0.5 * diam, np.full(len(wpos), 0.5)])
-    kind = np.concatenate([np.full(300, GRAIN), np.full(len(wpos), WALL)]).astype(np.int8)
+    start, _ = placed_state(cfg.bed)
     law1 = _frictionless(cfg.bed, cfg.contact.with_model(1))
     runs = []
     for law in (law1, law1.with_model(2)):
-        st = State(pos=pos.copy(), vel=np.zeros_like(pos), omega=np.zeros(len(pos)),
-                   radius=radius, mass=packing.radius_mass(radius), kind=kind, width=20.0)
-        sim = Simulation(st, law, dt=0.05, threads=1, drag=0.05)
+        sim = Simulation(start.copy(), law, dt=0.05, threads=1, drag=0.05)
         sim.run(1500)
         runs.append(sim)
     a, b = runs

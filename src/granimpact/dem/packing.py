@@ -123,6 +123,31 @@ DAMP_DT_FRACTION = 0.6
 COMPACT_KE_FACTOR = 100.0
 
 
+def placed_state(bed):
+    """The compact method's starting state for ``bed``: the grains of `random_packing`
+    (overlaps to 0.1 d) in `tile_order`, then the wall rows, all at rest. Returns (state,
+    log), the log with the placement's wall time ``place_wall_s``."""
+    import time
+
+    from ..kinds import GRAIN, WALL
+    from .bed import wall_rows
+    from .state import State
+
+    t0 = time.perf_counter()
+    gpos, diam, log = random_packing(bed.n, bed.width, 0.5 * bed.wall_diameter, bed.height,
+                                     bed.polydispersity, bed.seed, tol=0.1)
+    log["place_wall_s"] = time.perf_counter() - t0
+    order = tile_order(gpos)
+    wpos, _, _ = wall_rows(bed)
+    nw = len(wpos)
+    pos = np.concatenate([gpos[order], wpos])
+    radius = np.concatenate([0.5 * diam[order], np.full(nw, 0.5 * bed.wall_diameter)])
+    kind = np.concatenate([np.full(bed.n, GRAIN), np.full(nw, WALL)]).astype(np.int8)
+    state = State(pos=pos, vel=np.zeros_like(pos), omega=np.zeros(len(pos)), radius=radius,
+                  mass=radius_mass(radius), kind=kind, width=bed.width)
+    return state, log
+
+
 def compacted_state(bed, contact, skin: float = 0.3,
                     threads: int | None = 0, progress=None,
                     history_out: dict | None = None):
@@ -142,27 +167,17 @@ def compacted_state(bed, contact, skin: float = 0.3,
     import time
     import warnings
 
-    from ..kinds import GRAIN, WALL
-    from .bed import _frictionless, _ke_per_grain, wall_rows
+    from ..kinds import GRAIN
+    from .bed import _frictionless, _ke_per_grain
     from .contact.timestep import pair_masses, timestep_bounds
     from .preload import LOAD_TOL, wall_load_ratio
     from .simulation import Simulation
-    from .state import State
 
     t0 = time.perf_counter()
     y_floor = 0.5 * bed.wall_diameter
-    gpos, diam, log = random_packing(bed.n, bed.width, y_floor, bed.height,
-                                     bed.polydispersity, bed.seed, tol=0.1)
-    log["place_wall_s"] = time.perf_counter() - t0
-    order = tile_order(gpos)
-    wpos, _, _ = wall_rows(bed)
-    nw = len(wpos)
-    pos = np.concatenate([gpos[order], wpos])
-    radius = np.concatenate([0.5 * diam[order], np.full(nw, 0.5 * bed.wall_diameter)])
-    kind = np.concatenate([np.full(bed.n, GRAIN), np.full(nw, WALL)]).astype(np.int8)
-    state = State(pos=pos, vel=np.zeros_like(pos), omega=np.zeros(len(pos)), radius=radius,
-                  mass=radius_mass(radius), kind=kind, width=bed.width)
-    grains = kind == GRAIN
+    state, log = placed_state(bed)
+    radius = state.radius
+    grains = state.kind == GRAIN
     ng = bed.n
     drag = DRAG_DEPTH / bed.height
     frictionless = _frictionless(bed, contact)
@@ -183,7 +198,7 @@ def compacted_state(bed, contact, skin: float = 0.3,
 
     fall = simulation(frictionless, bed.compact_dt, bed.settle_drag)
     h_settled = y_floor + float(np.sum(np.pi * radius[grains] ** 2)) / (PHI_SETTLED * bed.width)
-    drop = max(1.0, float(np.max(gpos[:, 1] + 0.5 * diam)) - h_settled)
+    drop = max(1.0, float(np.max(state.pos[grains, 1] + radius[grains])) - h_settled)
     t_fall = FALL_TIMES * math.sqrt(2.0 * drop / fall.gravity)
 
     ke_rest = COMPACT_KE_FACTOR * bed.settle_ke
