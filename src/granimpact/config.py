@@ -311,6 +311,11 @@ class RunConfig(_Strict):
         "skin/2; 0 = only when a particle moved skin/2"
     )
     threads: Int = Field(0, ge=0, description="numba threads; 0 = all cores")
+    reorder: Literal["auto", "on", "off"] = Field(
+        "auto", description="keep the bodies in memory in a spatial order when they are "
+        "scattered (results unchanged up to the order of sums, runs several times faster): auto "
+        "= from 20,000 bodies, on = any size, off = never (a warning when scattered)"
+    )
 
     @field_validator("dt")
     @classmethod

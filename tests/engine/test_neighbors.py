@@ -106,7 +106,8 @@ def _permuted(state, order):
 def test_scattered_body_order_is_detected(monkeypatch):
     """The lattice pile in its own (row) order has neighbours a few places apart in memory; a
     random permutation of the same bodies spreads them over ~0.29 N (the median of |i - j|
-    for two independent uniform indices is (1 - 1/sqrt 2) N); a Simulation warns about it."""
+    for two independent uniform indices is (1 - 1/sqrt 2) N); a Simulation that keeps the
+    given order warns about it (the re-sort itself: test_reorder)."""
     import granimpact.dem.simulation as simulation
     from granimpact.dem.neighbors import NeighborSearch, pair_index_span
 
@@ -118,9 +119,9 @@ def test_scattered_body_order_is_detected(monkeypatch):
     assert 0.2 * s.n < scattered_span < 0.4 * s.n
     monkeypatch.setattr(simulation, "ORDER_CHECK_BODIES", 1000)
     with pytest.warns(RuntimeWarning, match="spatial order"):
-        Simulation(shuffled, CFG, dt=0.02, gravity=0.02, threads=1)
+        Simulation(shuffled, CFG, dt=0.02, gravity=0.02, threads=1, reorder="off")
     import warnings
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        Simulation(s, CFG, dt=0.02, gravity=0.02, threads=1)
+        Simulation(s, CFG, dt=0.02, gravity=0.02, threads=1, reorder="off")
     assert not [w for w in caught if "spatial order" in str(w.message)]

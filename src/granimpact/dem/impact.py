@@ -275,7 +275,7 @@ def _simulation(cfg: ImpactConfig, state: State, threads: int | None,
     # gravity: the default times bed.gravity_after (the intruder's weight scaled with the bed's)
     return Simulation(state, cfg.contact, dt=rc.dt, gravity=cfg.gravity, skin=rc.skin,
                       skin_big=max(1.0, rc.skin), rebuild_every=rc.rebuild_every,
-                      threads=threads, history=history)
+                      threads=threads, history=history, reorder=rc.reorder)
 
 
 def _compose(cfg: ImpactConfig, sim: Simulation, context: dict, out, e0: float | None = None) -> _Session:
@@ -484,7 +484,8 @@ def _summary(series, sim, wall, cfg, ctx, tc, m_i, surface) -> dict:
         "surface_height": ctx["surface_height"], "intruder_mass": m_i,
         "gravity": sim.gravity, "gravity_scale": cfg.bed.gravity_after, "v0": cfg.intruder.v0,
         "x0": cfg.intruder.x * sim.state.width,
-        "neighbor_builds": sim.clist.builds, "bed_key": ctx["bed_key"], "status": "ok",
+        "neighbor_builds": sim.clist.builds, "memory_sorts": sim.sorts,
+        "bed_key": ctx["bed_key"], "status": "ok",
         "contacted": not math.isnan(tc), "shape": cfg.intruder.shape,
         "theta_final": float(series["theta"][-1]),
         **({"seeded_from": ctx["seeded_from"]} if "seeded_from" in ctx else {}),

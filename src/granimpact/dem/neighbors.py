@@ -6,6 +6,8 @@ polygon distance, `contact_polygon.polygon_within`) and carries each pair's tang
 over from the previous list by pair of body ids, so contact history survives every rebuild and
 the appending of a body (ids of existing bodies never change). `pair_history` and
 `place_history` turn the springs into a (i, j, spring) list and back, for bed files.
+`tile_order` is the spatial order in which the engine keeps scattered bodies in memory, and
+`carry_permuted` carries the pairs' springs and forces across such a re-sort.
 """
 
 from __future__ import annotations
@@ -246,6 +248,53 @@ def _place(start, pj, spring, hi, hj, hs):
         if not found:
             missing += 1
     return missing
+
+
+def tile_order(pos: np.ndarray, tile: float = 32.0) -> np.ndarray:
+    """An order of the points that keeps neighbours close in memory in wide beds too: columns
+    ``tile`` d wide, rows of 1 d within a column, x within a row."""
+    return np.lexsort((pos[:, 0], np.floor(pos[:, 1]), np.floor(pos[:, 0] / tile)))
+
+
+@nb.njit(parallel=True, cache=True)
+def carry_permuted(start, pj, perm, ostart, oj, ospring, ofpair, oepair):
+    """The springs, pair forces and elastic energies of a list built after the bodies were
+    permuted (new body k was old body perm[k]), taken from the old list's slots. A pair whose
+    members swapped order takes its force on the first member negated, its shaped-body
+    torques swapped and (a disk pair) its spring negated; a pair new to the list starts at
+    zero."""
+    n = start.shape[0] - 1
+    spring = np.zeros((pj.shape[0], 2))
+    fpair = np.zeros((pj.shape[0], ofpair.shape[1]))
+    epair = np.zeros(pj.shape[0])
+    for k in nb.prange(n):
+        for p in range(start[k], start[k + 1]):
+            a = perm[k]
+            b = perm[pj[p]]
+            sgn = 1.0
+            if a > b:
+                a, b = b, a
+                sgn = -1.0
+            for q in range(ostart[a], ostart[a + 1]):
+                if oj[q] == b:
+                    # a shaped pair's spring is in its grain-body frame, whatever the order
+                    ss = 1.0 if ofpair[q, 7] != 0.0 else sgn
+                    spring[p, 0] = ss * ospring[q, 0]
+                    spring[p, 1] = ss * ospring[q, 1]
+                    fpair[p, 0] = sgn * ofpair[q, 0]
+                    fpair[p, 1] = sgn * ofpair[q, 1]
+                    for c in range(2, 5):
+                        fpair[p, c] = ofpair[q, c]
+                    if sgn > 0.0:
+                        fpair[p, 5] = ofpair[q, 5]
+                        fpair[p, 6] = ofpair[q, 6]
+                    else:
+                        fpair[p, 5] = ofpair[q, 6]
+                        fpair[p, 6] = ofpair[q, 5]
+                    fpair[p, 7] = ofpair[q, 7]
+                    epair[p] = oepair[q]
+                    break
+    return spring, fpair, epair
 
 
 def pair_index_span(clist: ContactList) -> float:

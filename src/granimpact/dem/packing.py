@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .neighbors import tile_order
+
 
 @njit(cache=True)
 def _sweep(pos, rad, floor, width, cell):
@@ -93,12 +95,6 @@ def random_packing(n: int, width: float, y_floor: float, height: float, polydisp
                            floor + rng.random(n) * np.maximum(height - floor, 0.1)])
     sweeps, worst = remove_overlaps(pos, rad, floor, width, tol)
     return pos, diam, {"place_sweeps": sweeps, "place_overlap": worst}
-
-
-def tile_order(pos: np.ndarray, tile: float = 32.0) -> np.ndarray:
-    """An order of the points that keeps neighbours close in memory in wide beds too: columns
-    ``tile`` d wide, rows of 1 d within a column, x within a row."""
-    return np.lexsort((pos[:, 0], np.floor(pos[:, 1]), np.floor(pos[:, 0] / tile)))
 
 
 # -- the 'compact' preparation ----------------------------------------------------------

@@ -20,7 +20,8 @@ from . import kernels
 from ..kinds import GRAIN
 from .contact import ContactTable
 from .contact.timestep import check_timestep
-from .neighbors import NeighborSearch, pair_history, pair_index_span, place_history
+from .neighbors import (NeighborSearch, carry_permuted, pair_history, pair_index_span,
+                        place_history, tile_order)
 from .state import State
 
 
@@ -31,6 +32,17 @@ ORDER_CHECK_BODIES = 20_000
 #: scattered order (random: ~0.29; rows of a bed: its width over N, 0.005 at 40k, 0.017
 #: for a 10^6-grain bed 60 d deep; tiles of 32 d: ~30 bodies)
 ORDER_SPAN_FRACTION = 0.05
+#: ... and above this many places: a span this short is cache-local at any N
+ORDER_SPAN_MIN = 100
+#: with ``reorder`` on, the order is measured again every this many neighbour builds
+ORDER_CHECK_BUILDS = 20
+#: ``reorder``: "auto" re-sorts scattered bodies from ORDER_CHECK_BODIES on, "on" at any size,
+#: "off" keeps the order given (and warns when it is scattered)
+REORDER_MODES = ("auto", "on", "off")
+#: per-body fields of `State` (the memory order permutes them all) and those a step changes
+_PER_BODY = ("pos", "vel", "omega", "radius", "mass", "kind", "force", "torque", "theta",
+             "shape_id", "inertia")
+_DYNAMIC = ("pos", "vel", "omega", "theta", "force", "torque")
 
 
 def set_threads(threads: int | None) -> int:
@@ -53,16 +65,38 @@ class Simulation:
     whenever a body moved further than its limit since the last build (so no contact is
     missed). ``history``: tangential springs to start from, as from `Simulation.history`
     (e.g. a bed file's), matched to the contact list by pair of body ids.
+
+    ``reorder``: the kernels run fastest when bodies that are neighbours in space are near
+    each other in memory (a random order made each step of a 40,000-grain bed 3.6x slower).
+    With "auto" (from 20,000 bodies) or "on" (any size), a simulation whose bodies are
+    scattered keeps them in memory in a spatial order (`neighbors.tile_order`), measured
+    when it is made and every 20 neighbour builds. The order is internal: ``state``,
+    `contacts`, `history`, checkpoints and every index argument stay in the caller's order
+    (body ids); ``state`` is brought up to date when `run` returns and before writers and
+    stop conditions are called, and changes made to it take effect at the next `run` (or
+    `refresh`). A re-sorted run is as deterministic as any other, but its sums are taken in
+    another order, so its bits differ from a run in the given order. "off" keeps the given
+    order and warns when it is scattered.
     """
 
     def __init__(self, state: State, contact: ContactConfig, dt: float = 0.02,
                  gravity: float | None = None, skin: float = 0.3, skin_big: float = 1.0,
                  rebuild_every: int = 0, threads: int | None = 0, drag: float = 0.0,
-                 check_every: int = 100, history: dict | None = None):
+                 check_every: int = 100, history: dict | None = None, reorder: str = "auto"):
         if not dt > 0:
             raise InputError(f"run.dt = {dt} tau_c must be > 0")
+        if reorder not in REORDER_MODES:
+            raise InputError(f"run.reorder = {reorder!r} must be one of "
+                             + ", ".join(repr(m) for m in REORDER_MODES))
         check_timestep(float(dt), state, contact)
-        self.state = state
+        self.state = state  # the caller's view, in body-id order
+        self._s = state     # what the kernels step: the same object until a re-sort
+        self.tag = None     # memory position -> body id, once the bodies were re-sorted
+        self._rtag = None   # body id -> memory position
+        self.reorder = reorder
+        self.sorts = 0      # re-sorts so far
+        self._sort_due = False
+        self._synced = True  # ``state`` holds the latest step
         self.contact = contact
         self.table = ContactTable(contact)
         self.dt = float(dt)
@@ -86,52 +120,141 @@ class Simulation:
         """Recompute derived per-body arrays and the contact list (after appending a body:
         the springs of the existing pairs are kept); ``history`` (see `history`) replaces the
         springs of its pairs."""
-        s = self.state
+        self._pull(full=True)
+        s = self._s
+        self._derive()
+        for name in ("fix_x", "fix_rot"):  # appended bodies are last in memory too
+            old = getattr(self, name, np.zeros(0, bool))
+            new = np.zeros(s.n, bool)
+            new[: min(len(old), s.n)] = old[: s.n]
+            setattr(self, name, new)
+        self._use_list(self.search.build(s, self.clist))
+        self.epair = np.zeros(self.clist.n_pairs)
+        if self._scattered(at_refresh=True):
+            self._sort()
+        if history is not None:
+            self.history_dropped = place_history(self.clist, self._memory_pairs(history))
+        # forces of the current state: springs must not advance (no time passes here)
+        self._forces(want_energy=True, spring_dt=0.0)
+        self._synced = False
+        self._push()
+
+    def _derive(self) -> None:
+        """The per-body arrays the kernels take besides the state's, in memory order."""
+        s = self._s
         self.inv_mass = s.inv_mass
         self.inv_inertia = s.inv_inertia
         self.is_big = (s.radius > self.search.big_radius) | (s.shape_id >= 0)
         t = s.shape_table()
         self._shape_args = (s.shape_id, t.vstart, t.verts, t.normals, t.rounding)
         self.region_of = t.region
-        for name in ("fix_x", "fix_rot"):
-            old = getattr(self, name, np.zeros(0, bool))
-            new = np.zeros(s.n, bool)
-            new[: min(len(old), s.n)] = old[: s.n]
-            setattr(self, name, new)
-        self._use_list(self.search.build(s, self.clist))
-        self._check_order()
-        if history is not None:
-            self.history_dropped = place_history(self.clist, history)
-        self.epair = np.zeros(self.clist.n_pairs)
-        # forces of the current state: springs must not advance (no time passes here)
-        self._forces(want_energy=True, spring_dt=0.0)
 
-    def _check_order(self) -> None:
-        """Warn when the bodies are far from a spatial order: the engine keeps the order it is
-        given, and with ~40,000 bodies a random one made each step 3.6x slower."""
-        n = self.state.n
-        if n < ORDER_CHECK_BODIES:
-            return
+    # -- memory order -------------------------------------------------------------------
+    def _scattered(self, at_refresh: bool) -> bool:
+        """Whether the bodies should be re-sorted: the median index distance of the listed
+        pairs (`neighbors.pair_index_span`) is above ORDER_SPAN_FRACTION of the bodies. With
+        ``reorder`` "off" this only warns, when the simulation is made or a body appended."""
+        n = self._s.n
+        if self.reorder == "off" and not at_refresh:
+            return False
+        if self.reorder != "on" and n < ORDER_CHECK_BODIES:
+            return False
         span = pair_index_span(self.clist)
-        if span > ORDER_SPAN_FRACTION * n:
+        if span <= max(ORDER_SPAN_FRACTION * n, ORDER_SPAN_MIN):
+            return False
+        if self.reorder == "off":
             warnings.warn(
                 f"the {n} bodies are not in a spatial order (neighbours are a median "
                 f"{span:.0f} places apart in memory): each step can take several times longer; "
-                "list them in a spatial order, e.g. granimpact.dem.packing.tile_order(pos)",
-                RuntimeWarning, stacklevel=3)
+                "list them in a spatial order, e.g. granimpact.dem.neighbors.tile_order(pos), "
+                "or leave run.reorder at 'auto'", RuntimeWarning, stacklevel=4)
+            return False
+        return True
+
+    def _sort(self) -> None:
+        """Put the bodies in memory in `tile_order` of their positions, with a new contact
+        list that carries every pair's spring, last force and energy (a rebuild: the same
+        pairs touch, so the forces are those of the old order up to the order of the sums)."""
+        self._sort_due = False
+        perm = tile_order(self._s.pos)
+        if np.array_equal(perm, np.arange(len(perm))):
+            return
+        if self.tag is None:  # the caller's state keeps its order: step a copy from now on
+            self._s = self.state.copy()
+        s, old = self._s, self.clist
+        for k in _PER_BODY:
+            setattr(s, k, np.ascontiguousarray(getattr(s, k)[perm]))
+        self.fix_x, self.fix_rot = self.fix_x[perm], self.fix_rot[perm]
+        self._set_tag(perm if self.tag is None else self.tag[perm])
+        self._derive()
+        new = self.search.build(s)
+        new.spring, new.fpair, self.epair = carry_permuted(new.start, new.j, perm, old.start,
+                                                           old.j, old.spring, old.fpair,
+                                                           self.epair)
+        new.builds = old.builds + 1
+        self._use_list(new)
+        self.sorts += 1
+
+    def _set_tag(self, tag) -> None:
+        self.tag = np.ascontiguousarray(tag, dtype=np.int64)
+        self._rtag = np.empty_like(self.tag)
+        self._rtag[self.tag] = np.arange(len(self.tag))
+
+    def _mem(self, index: int) -> int:
+        """The memory position of body ``index`` (a body id)."""
+        return int(index) if self.tag is None or index < 0 else int(self._rtag[index])
+
+    def _pull(self, full: bool = False) -> None:
+        """The caller's changes to ``state`` into the stepped copy (``full``: every per-body
+        field, with bodies appended since put last in memory)."""
+        if self.tag is None:
+            return
+        pub, tag = self.state, self.tag
+        if full:
+            if pub.n > len(tag):
+                self._set_tag(np.concatenate([tag, np.arange(len(tag), pub.n)]))
+                tag = self.tag
+            self._s = State(**{k: getattr(pub, k)[tag] for k in _PER_BODY}, width=pub.width,
+                            time=pub.time, shapes=pub.shapes)
+            return
+        s = self._s
+        for k in _DYNAMIC:
+            getattr(s, k)[...] = getattr(pub, k)[tag]
+        s.time = pub.time
+
+    def _push(self) -> None:
+        """The latest step into the caller's ``state`` (in place, in body-id order)."""
+        if self.tag is None or self._synced:
+            return
+        pub, s = self.state, self._s
+        for k in _DYNAMIC:
+            getattr(pub, k)[self.tag] = getattr(s, k)
+        pub.time = s.time
+        self._synced = True
+
+    def _memory_pairs(self, history: dict) -> dict:
+        """``history`` (pairs of body ids) in memory positions, i < j (a disk pair whose
+        order flips takes its spring negated: it is the spring of i relative to j)."""
+        if self.tag is None:
+            return history
+        i = self._rtag[np.asarray(history["i"], np.int64)]
+        j = self._rtag[np.asarray(history["j"], np.int64)]
+        return _ordered_pairs(i, j, history["spring"], self._s.shape_id)
 
     def _use_list(self, clist) -> None:
         """Make ``clist`` the contact list, with its per-slot parameter rows."""
-        s = self.state
+        s = self._s
         self.clist = clist
         self.prow = kernels.pair_rows(s.kind, s.shape_id, clist.start, clist.j)
 
     def _rebuild(self) -> None:
-        self._use_list(self.search.build(self.state, self.clist))
+        self._use_list(self.search.build(self._s, self.clist))
         self.epair = np.zeros(self.clist.n_pairs)
+        if self.clist.builds % ORDER_CHECK_BUILDS == 0 and self._scattered(at_refresh=False):
+            self._sort_due = True  # at the next segment's start (`_sort`)
 
     def _forces(self, want_energy: bool, half_dt: float = 0.0, spring_dt: float | None = None) -> None:
-        s, c = self.state, self.clist
+        s, c = self._s, self.clist
         kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.inv_mass, c.start, c.j,
                             self.prow, c.spring, c.fpair, self.epair, self.table.rows, s.width,
                             self.dt if spring_dt is None else spring_dt, want_energy, s.theta,
@@ -148,13 +271,16 @@ class Simulation:
     def history(self) -> dict:
         """The contact history: pairs (i < j, body ids) with a nonzero tangential spring and
         their springs (d); give it to a later `Simulation` to continue with the same springs."""
-        return pair_history(self.clist)
+        h = pair_history(self.clist)
+        if self.tag is None:
+            return h
+        return _ordered_pairs(self.tag[h["i"]], self.tag[h["j"]], h["spring"], self.state.shape_id)
 
     def constrain(self, index: int, fixed_x: bool = False, fixed_rotation: bool = False) -> None:
         """Hold body ``index``'s x velocity and/or angular velocity at their current values
         (e.g. a shaped intruder dropped straight, or kept from rotating)."""
-        self.fix_x[index] = bool(fixed_x)
-        self.fix_rot[index] = bool(fixed_rotation)
+        self.fix_x[self._mem(index)] = bool(fixed_x)
+        self.fix_rot[self._mem(index)] = bool(fixed_rotation)
 
     def set_contact(self, contact: ContactConfig) -> None:
         """Use the contact law of ``contact`` from the next step on (e.g. a bed settled with
@@ -173,13 +299,17 @@ class Simulation:
         they are called (unless all of them have ``needs_energy = False``): writers first,
         then the stop conditions.
         """
-        if int(nsteps) > 0 and not compiled("step"):
-            with compile_notice("step"):  # the first step of the process compiles the integrator
-                reason = self._steps(1, writers, stops)
-            if reason is not None or int(nsteps) == 1:
-                return reason
-            nsteps = int(nsteps) - 1
-        return self._steps(nsteps, writers, stops)
+        self._pull()
+        try:
+            if int(nsteps) > 0 and not compiled("step"):
+                with compile_notice("step"):  # the first step of a process compiles the integrator
+                    reason = self._steps(1, writers, stops)
+                if reason is not None or int(nsteps) == 1:
+                    return reason
+                nsteps = int(nsteps) - 1
+            return self._steps(nsteps, writers, stops)
+        finally:
+            self._push()
 
     def _thresholds(self) -> tuple[float, float]:
         # A pair is missed only if its two bodies together moved more than its skin: small
@@ -194,10 +324,13 @@ class Simulation:
 
     def _steps_each(self, nsteps: int, writers: Sequence, stops: Sequence) -> str | None:
         """One step at a time, every trigger asked on every step (any writer or stop)."""
-        s = self.state
+        s = self._s
         thr2, thr2_big = self._thresholds()
         actions = bool(writers) or bool(stops)
         for _ in range(int(nsteps)):
+            if self._sort_due:
+                self._sort()
+                s = self._s
             moved = kernels.kick_drift(s.pos, s.vel, s.omega, s.theta, self.inv_mass,
                                        self.inv_inertia, s.kind, s.force, s.torque,
                                        self.gravity, self.drag, self.dt, s.width,
@@ -215,6 +348,7 @@ class Simulation:
                 fw = fs = ()
             energy = any(getattr(a, "needs_energy", True) for a in (*fw, *fs))
             self._forces(energy, 0.5 * self.dt)
+            self._synced = False
             if self.check_every and self.steps % self.check_every == 0:
                 self.check_health()
             reason = self._act(fw, fs)
@@ -232,12 +366,15 @@ class Simulation:
         rebuild; the writers and stops that read one body's row (``takes_rows``,
         ``reads_recorder``) get the rows recorded on the way. When one of those stops the run
         inside a segment, the segment is run again from its start up to that step."""
-        s = self.state
+        s = self._s
         others_w = [w for w in writers if w not in plan.takers]
         others_s = [c for c in stops if c not in plan.row_stops]
         end = self.steps + nsteps
         while self.steps < end:
             mark = None  # the last segment's copies go before the next are taken
+            if self._sort_due:
+                self._sort()
+                s = self._s
             s0 = self.steps
             stop_at = end
             if self.check_every:
@@ -261,6 +398,8 @@ class Simulation:
                 self.check_health()
             # the last step: everything that fires, in the given order
             last = rows[n - 1].tolist() if rows is not None else None
+            if fw or fs:
+                self._push()
             for w in writers:
                 if w in plan.takers:
                     plan.give(self, w, last)
@@ -281,7 +420,7 @@ class Simulation:
 
     def _advance(self, n: int, plan: "_RowPlan", rows, energy_last: bool) -> None:
         """``n`` steps through `kernels.advance`, rebuilding the contact list when it asks."""
-        s = self.state
+        s = self._s
         thr2, thr2_big = self._thresholds()
         sid, vstart, verts, normals, rounding = self._shape_args
         out = rows if rows is not None else np.zeros((n, kernels.ROW_COLUMNS + 2 * plan.n_regions))
@@ -296,7 +435,7 @@ class Simulation:
                 self.inv_mass, self.inv_inertia, s.kind, s.force, s.torque, self.fix_x,
                 self.fix_rot, self.is_big, thr2, thr2_big, sid, vstart, verts, normals,
                 rounding, c.start, c.j, self.prow, c.spring, c.fpair, self.epair, c.rstart,
-                c.rev, c.pos_at_build, c.theta_at_build, self.table.rows, plan.index,
+                c.rev, c.pos_at_build, c.theta_at_build, self.table.rows, self._mem(plan.index),
                 plan.every, plan.feature_region, plan.n_regions, out[k:], energy_last)
             self.steps = base + done
             k += done
@@ -306,10 +445,11 @@ class Simulation:
                 pending = True
                 self._rebuild()
         s.time = self._time_of(self.steps)
+        self._synced = False
 
     def _mark(self) -> dict:
         """What a segment changes, to go back to its start (`_back_to`)."""
-        s = self.state
+        s = self._s
         return {"steps": self.steps, "time": s.time, "clist": self.clist, "prow": self.prow,
                 "spring": self.clist.spring.copy(), "epair": self.epair.copy(),
                 **{k: getattr(s, k).copy() for k in ("pos", "vel", "omega", "theta", "force",
@@ -317,7 +457,7 @@ class Simulation:
 
     def _back_to(self, mark: dict, step: int, plan: "_RowPlan") -> None:
         """Go back to ``mark`` and run again up to ``step`` (same steps, same bits)."""
-        s = self.state
+        s = self._s
         for k in ("pos", "vel", "omega", "theta", "force", "torque"):
             getattr(s, k)[...] = mark[k]
         s.time = mark["time"]
@@ -330,12 +470,14 @@ class Simulation:
     def fire(self, writers: Sequence = (), stops: Sequence = ()) -> str | None:
         """Call the writers and stop conditions whose triggers fire at the current step (e.g.
         to record the launch state before the first step); returns a stop reason or None."""
-        s = self.state
+        s = self._s
         fw = [w for w in writers if w.trigger(self.steps, s.time)]
         fs = [c for c in stops if c.trigger(self.steps, s.time)]
         return self._act(fw, fs)
 
     def _act(self, writers, stops) -> str | None:
+        if writers or stops:
+            self._push()
         for w in writers:
             w.write(self)
         reason = None
@@ -345,7 +487,7 @@ class Simulation:
         return reason
 
     def check_health(self) -> None:
-        s, c = self.state, self.clist
+        s, c = self._s, self.clist
         worst, bad = kernels.max_overlap_ratio(s.pos, s.radius, c.start, c.j, s.width, s.theta,
                                                *self._shape_args)
         if bad or not np.all(np.isfinite(s.vel)):
@@ -359,7 +501,7 @@ class Simulation:
     # -- observables --------------------------------------------------------------------
     def energies(self) -> dict:
         """Kinetic, gravitational and elastic energy (m d^2/tau_c^2), valid in a callback."""
-        s = self.state
+        s = self._s
         ek, ep, ee = kernels.energies(s.pos, s.vel, s.omega, s.mass, self.inv_inertia, s.kind,
                                       self.gravity, self.epair)
         return {"e_kin": ek, "e_pot": ep, "e_el": ee}
@@ -371,7 +513,7 @@ class Simulation:
         A pair with a shaped body takes its overlap, normal and contact point (midway in the
         overlap) from the polygon distance; ``feature`` is its feature id (-1 for disk pairs)
         and ``region`` the region index of that feature (-1 for disk pairs)."""
-        s, c = self.state, self.clist
+        s, c = self._s, self.clist
         i = c.first()
         j = c.j.astype(np.int64)
         d = s.pos[i] - s.pos[j]
@@ -406,10 +548,11 @@ class Simulation:
         i, j, n, cpt, x, feature, region = (a[on] for a in (i, j, n, cpt, x, feature, region))
         cpt[:, 0] %= s.width
         fp = c.fpair[on]
-        return {"i": i.astype(np.int32), "j": j.astype(np.int32), "fn": fp[:, 2], "ft": fp[:, 3],
-                "nx": n[:, 0], "ny": n[:, 1], "cx": cpt[:, 0], "cy": cpt[:, 1],
-                "overlap": x, "fx": fp[:, 0], "fy": fp[:, 1], "feature": feature,
-                "region": region}
+        out = {"i": i.astype(np.int32), "j": j.astype(np.int32), "fn": fp[:, 2], "ft": fp[:, 3],
+               "nx": n[:, 0], "ny": n[:, 1], "cx": cpt[:, 0], "cy": cpt[:, 1],
+               "overlap": x, "fx": fp[:, 0], "fy": fp[:, 1], "feature": feature,
+               "region": region}
+        return out if self.tag is None else _id_contacts(out, self.tag)
 
     def region_forces(self, index: int) -> np.ndarray:
         """(n_regions, 2) contact force on shaped body ``index`` summed by surface region (its
@@ -420,7 +563,7 @@ class Simulation:
             raise InputError(f"body {index} is a disk: it has no surface regions")
         sh = s.shapes[sid]
         c = self.clist
-        return kernels.region_forces(index, c.start, c.rstart, c.rev, c.fpair,
+        return kernels.region_forces(self._mem(index), c.start, c.rstart, c.rev, c.fpair,
                                      np.ascontiguousarray(sh.feature_region),
                                      len(sh.region_names))
 
@@ -452,15 +595,19 @@ class Simulation:
 
     def pair_forces(self) -> np.ndarray:
         """(n_pairs, 4) forces of the candidate pairs of the current step, one row per pair of
-        the contact list: fx, fy on the first body, normal fn and tangential ft."""
+        the contact list (pairs of memory positions: body ids unless the bodies were re-sorted,
+        see ``reorder``): fx, fy on the first body, normal fn and tangential ft."""
         return self.clist.fpair[: self.clist.n_pairs]
 
     def checkpoint_arrays(self) -> dict:
         """Copies of everything a bit-identical restart needs: every field of the state and
         of the contact list (springs, last pair forces, positions at the last build, build
-        count), the elastic energies of the last step, the step count and the time origin."""
+        count), the elastic energies of the last step, the step count and the time origin.
+        The state is in body-id order; after a re-sort the contact list is in memory
+        positions and ``tag`` (memory position -> body id) says which."""
         from dataclasses import fields
 
+        self._push()
         out = {}
         for obj in (self.state, self.clist):
             for f in fields(obj):
@@ -469,6 +616,8 @@ class Simulation:
                 v = getattr(obj, f.name)
                 out[f.name] = v.copy() if isinstance(v, np.ndarray) else v
         out.update(epair=self.epair.copy(), steps=self.steps, t_start=self.t_start)
+        if self.tag is not None:
+            out.update(tag=self.tag.copy(), sorts=self.sorts)
         return out
 
     def restore(self, arrays: dict) -> None:
@@ -484,12 +633,60 @@ class Simulation:
                 continue
             v = arrays[f.name]
             setattr(s, f.name, np.array(v) if isinstance(getattr(s, f.name), np.ndarray) else type(getattr(s, f.name))(v))
+        # the checkpoint's memory order (its contact list is in those positions)
+        fix = [a if self.tag is None else a[self._rtag] for a in (self.fix_x, self.fix_rot)]
+        if arrays.get("tag") is None:
+            self.tag = self._rtag = None
+            self._s = s
+        else:
+            self._set_tag(arrays["tag"])
+            self._s = State(**{k: getattr(s, k)[self.tag] for k in _PER_BODY}, width=s.width,
+                            time=s.time, shapes=s.shapes)
+        self.fix_x, self.fix_rot = (a if self.tag is None else a[self.tag] for a in fix)
+        self.sorts = int(arrays.get("sorts", 0))
+        self._derive()
+        self._sort_due = False
+        self._synced = True
         self._use_list(ContactList(**{f.name: (np.array(arrays[f.name]) if f.name != "builds"
                                                else int(arrays[f.name]))
                                       for f in fields(ContactList)}))
         self.epair = np.array(arrays["epair"])
         self.steps = int(arrays["steps"])
         self.t_start = float(arrays["t_start"])
+
+
+def _ordered_pairs(i, j, spring, shape_id) -> dict:
+    """Pairs (i, j) as the contact history holds them: i < j, sorted; a disk pair put the
+    other way round takes its spring negated (the spring of i relative to j), a pair with a
+    shaped body keeps it (its spring is in the grain-body frame)."""
+    i = np.asarray(i, np.int64)
+    j = np.asarray(j, np.int64)
+    spring = np.array(spring, dtype=np.float64).reshape(-1, 2)
+    flip = i > j
+    disk = (shape_id[i] < 0) & (shape_id[j] < 0)
+    spring[flip & disk] *= -1.0
+    i, j = np.where(flip, j, i), np.where(flip, i, j)
+    order = np.lexsort((j, i))
+    return {"i": i[order].astype(np.int32), "j": j[order].astype(np.int32),
+            "spring": spring[order]}
+
+
+def _id_contacts(ct: dict, tag: np.ndarray) -> dict:
+    """`Simulation.contacts` of memory positions in body ids: i < j (a pair put the other way
+    round has its normal and its force on i negated), sorted by (i, j)."""
+    i = tag[ct["i"]]
+    j = tag[ct["j"]]
+    flip = i > j
+    sign = np.where(flip, -1.0, 1.0)
+    out = dict(ct)
+    for k in ("nx", "ny", "fx", "fy"):
+        out[k] = ct[k] * sign
+    out["i"], out["j"] = np.where(flip, j, i), np.where(flip, i, j)
+    order = np.lexsort((out["j"], out["i"]))
+    out = {k: v[order] for k, v in out.items()}
+    out["i"] = out["i"].astype(np.int32)
+    out["j"] = out["j"].astype(np.int32)
+    return out
 
 
 class _RowPlan:
