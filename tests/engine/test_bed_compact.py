@@ -109,3 +109,21 @@ def test_compact_damping_step_below_stability_of_light_grains():
         Simulation(bed.state.copy(), law, dt=0.2, threads=1)
     default = prepare_bed(_cfg("compact", 300, 20.0, 20.0), use_cache=False, threads=1).stats
     assert default["damp_dt"] == 0.2
+    assert default["fall_dt"] == default["relax_dt"] == cfg.bed.compact_dt == 0.05
+
+
+def test_compact_fall_and_relaxation_steps_below_stability_of_very_light_grains():
+    """Grains down to 0.08 d (polydispersity 0.92) with static friction (model 1, k_t > 0):
+    the stability bound of the lightest pairs is below the default 0.05 tau_c of the fall
+    and relaxation, so those phases step more finely too, and the bed comes to rest; the
+    engine refuses the material's law at 0.05 tau_c for these grains."""
+    from granimpact.dem.simulation import Simulation
+
+    cfg = _cfg("compact", 300, 20.0, 20.0, **{"bed.polydispersity": 0.92})
+    cfg = cfg.model_copy(update={"contact": cfg.contact.with_model(1)})
+    bed = prepare_bed(cfg, use_cache=False, threads=1)
+    s = bed.stats
+    assert s["settled"] and abs(s["wall_load_ratio"] - 1.0) < 0.03
+    assert s["relax_dt"] < s["fall_dt"] < 0.05  # the tangential spring's mode is the stiffer
+    with pytest.raises(InputError, match="stability bound"):
+        Simulation(bed.state.copy(), cfg.contact, dt=0.05, threads=1)

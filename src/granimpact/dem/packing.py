@@ -109,9 +109,10 @@ PHI_SETTLED = 0.85
 #: runs under the settle method's drag, so the grains come down at about its terminal speed
 #: g / bed.settle_drag; the default bed's top grain needs about 2 of the three at that speed
 FALL_TIMES = 3.0
-#: the damping phase's step is at most this fraction of the stability bound of the bed's
-#: stiffest contact mode: the default bed at bed.compact_damp_dt = 0.2 runs at 0.59 of it,
-#: the largest fraction whose beds were checked against settled ones (impact depths)
+#: each phase's step is at most this fraction of the stability bound of the bed's stiffest
+#: contact mode under its law: the default bed's damping at bed.compact_damp_dt = 0.2 runs at
+#: 0.59 of it, the largest fraction whose beds were checked against settled ones (impact
+#: depths); the fall and relaxation (0.05 by default) meet it only with very light grains
 DAMP_DT_FRACTION = 0.6
 #: the frictionless damping phase ends when the kinetic energy per grain is below this
 #: multiple of bed.settle_ke: below it a frictionless pile only creeps (bursts of 1e-8 to
@@ -148,7 +149,8 @@ def compacted_state(bed, contact, skin: float = 0.3,
                     threads: int | None = 0, progress=None,
                     history_out: dict | None = None):
     """The 'compact' preparation of ``bed`` (`granimpact.config.BedConfig`): a dense random
-    packing (`random_packing`, overlaps to 0.1 d); at the step ``bed.compact_dt`` (tau_c) a
+    packing (`random_packing`, overlaps to 0.1 d); at the step ``bed.compact_dt`` (tau_c; as
+    every phase's step, at most `DAMP_DT_FRACTION` of the stability bound of its law) a
     fall under gravity with friction ``bed.settle_mu`` and the settle drag
     ``bed.settle_drag``, for `FALL_TIMES` free-fall times of the top grain to the settled
     height (`PHI_SETTLED`); at the step ``bed.compact_damp_dt`` (at most `DAMP_DT_FRACTION`
@@ -182,8 +184,13 @@ def compacted_state(bed, contact, skin: float = 0.3,
         # the frictionless phases run the same to the bit with k_t = 0 (model 2's law), which
         # skips the spring's arithmetic (a tenth of a 40k fall step) and its stiffer mode
         frictionless = frictionless.with_model(2)
-    damp_dt = min(bed.compact_damp_dt, DAMP_DT_FRACTION
-                  * timestep_bounds(frictionless, pair_masses(state)).stability)
+    # every phase's step at most DAMP_DT_FRACTION of its law's stability bound: beds of very
+    # light grains step more finely than asked instead of being refused by the engine
+    masses = pair_masses(state)
+    bound = DAMP_DT_FRACTION * timestep_bounds(frictionless, masses).stability
+    fall_dt = min(bed.compact_dt, bound)
+    damp_dt = min(bed.compact_damp_dt, bound)
+    relax_dt = min(bed.compact_dt, DAMP_DT_FRACTION * timestep_bounds(contact, masses).stability)
 
     def simulation(law, dt, drag, history=None):
         # the restitution's accuracy at these steps does not matter for the packing
@@ -192,7 +199,7 @@ def compacted_state(bed, contact, skin: float = 0.3,
             return Simulation(state, law, dt=dt, skin=skin, threads=threads, drag=drag,
                               history=history)
 
-    fall = simulation(frictionless, bed.compact_dt, bed.settle_drag)
+    fall = simulation(frictionless, fall_dt, bed.settle_drag)
     h_settled = y_floor + float(np.sum(np.pi * radius[grains] ** 2)) / (PHI_SETTLED * bed.width)
     drop = max(1.0, float(np.max(state.pos[grains, 1] + radius[grains])) - h_settled)
     t_fall = FALL_TIMES * math.sqrt(2.0 * drop / fall.gravity)
@@ -232,12 +239,12 @@ def compacted_state(bed, contact, skin: float = 0.3,
     del fall
     log["ke_frictionless"] = phase(damp, lambda ke: at_rest(damp, ke))
     log["t_settle"] = state.time
-    log["damp_dt"] = damp_dt
+    log.update(fall_dt=fall_dt, damp_dt=damp_dt, relax_dt=relax_dt)
     steps += damp.steps
-    relax = simulation(contact, bed.compact_dt, drag, damp.history())
+    relax = simulation(contact, relax_dt, drag, damp.history())
     del damp
     ke = phase(relax, lambda ke: at_rest(relax, ke),
-               steps=int(round(bed.relax_time / bed.compact_dt)))
+               steps=int(round(bed.relax_time / relax_dt)))
     if history_out is not None:
         history_out.update(relax.history())
     log.update({"ke_final": ke, "settled": bool(at_rest(relax, ke)),
