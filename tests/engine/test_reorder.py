@@ -239,3 +239,17 @@ def test_impact_on_a_shuffled_bed_matches_the_ordered_bed(tiny_bed, monkeypatch,
         sa, sb = a.snapshot(k), b.snapshot(k)
         np.testing.assert_allclose(sb.pos, sa.pos[full], rtol=0, atol=1e-6)
         assert sb.intruder_index == len(b.radius) - 1
+
+
+def test_resorted_run_is_bit_identical_for_any_thread_count(shuffle):
+    runs = []
+    for threads in (1, 2):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            sim = Simulation(permuted(pile(), shuffle), CFG, dt=0.02, gravity=0.02,
+                             threads=threads, reorder="on")
+        sim.run(200)
+        assert sim.sorts == 1
+        runs.append({k: getattr(sim.state, k).copy() for k in FIELDS})
+    for k in FIELDS:
+        assert np.array_equal(runs[0][k], runs[1][k]), k
