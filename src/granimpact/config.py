@@ -313,8 +313,9 @@ class RunConfig(_Strict):
     threads: Int = Field(0, ge=0, description="numba threads; 0 = all cores")
     reorder: Literal["auto", "on", "off"] = Field(
         "auto", description="keep the bodies in memory in a spatial order when they are "
-        "scattered (results unchanged up to the order of sums, runs several times faster): auto "
-        "= from 20,000 bodies, on = any size, off = never (a warning when scattered)"
+        "scattered (results unchanged up to the order of sums; a scattered 40,000-grain bed "
+        "steps 2-3x faster): auto = from 20,000 bodies, on = any size, off = never (a warning "
+        "when scattered)"
     )
 
     @field_validator("dt")

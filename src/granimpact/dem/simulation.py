@@ -67,7 +67,7 @@ class Simulation:
     (e.g. a bed file's), matched to the contact list by pair of body ids.
 
     ``reorder``: the kernels run fastest when bodies that are neighbours in space are near
-    each other in memory (a random order made each step of a 40,000-grain bed 3.6x slower).
+    each other in memory (a random order made each step of a 40,000-grain bed 2-3.6x slower).
     With "auto" (from 20,000 bodies) or "on" (any size), a simulation whose bodies are
     scattered keeps them in memory in a spatial order (`neighbors.tile_order`), measured
     when it is made and every 20 neighbour builds. The order is internal: ``state``,
