@@ -40,30 +40,18 @@ VARIANTS = ("tiles", "random", "random, re-sorted")
 def systems(size: str, seed: int = 0):
     from bench_beds import config
 
-    from granimpact.dem import packing
-    from granimpact.dem.bed import _frictionless, wall_rows
-    from granimpact.dem.neighbors import tile_order
-    from granimpact.dem.state import State
-    from granimpact.kinds import GRAIN, WALL
+    from granimpact.dem.bed import _frictionless
+    from granimpact.dem.packing import placed_state
 
     cfg = config(size, "compact", 2, seed)
     bed = cfg.bed
-    gpos, diam, _ = packing.random_packing(bed.n, bed.width, 0.5, bed.height,
-                                           bed.polydispersity, seed, tol=0.1)
-    wpos, _, _ = wall_rows(bed)
-    nw = len(wpos)
-
-    def state(order):
-        pos = np.concatenate([gpos[order], wpos])
-        radius = np.concatenate([0.5 * diam[order], np.full(nw, 0.5)])
-        kind = np.concatenate([np.full(bed.n, GRAIN), np.full(nw, WALL)]).astype(np.int8)
-        return State(pos=pos, vel=np.zeros_like(pos), omega=np.zeros(len(pos)), radius=radius,
-                     mass=packing.radius_mass(radius), kind=kind, width=bed.width)
-
-    shuffled = np.random.default_rng(seed + 1).permutation(bed.n)
+    tiles, _ = placed_state(bed)  # the grains in tile order, then the wall rows
+    n = tiles.n
+    shuffled = tiles.take(np.concatenate([np.random.default_rng(seed + 1).permutation(bed.n),
+                                          np.arange(bed.n, n)]))
     law = _frictionless(bed, cfg.contact)
-    return {"tiles": (state(tile_order(gpos)), "off"), "random": (state(shuffled), "off"),
-            "random, re-sorted": (state(shuffled), "on")}, law, bed
+    return {"tiles": (tiles, "off"), "random": (shuffled, "off"),
+            "random, re-sorted": (shuffled.copy(), "on")}, law, bed
 
 
 def measure(size: str, threads: int, steps: int, warm: int, repeats: int) -> dict:

@@ -97,12 +97,6 @@ def test_chunked_run_and_threads(automatic):
     assert_same(automatic, simulate(threads=2))
 
 
-def _permuted(state, order):
-    return State(pos=state.pos[order], vel=state.vel[order], omega=state.omega[order],
-                 radius=state.radius[order], mass=state.mass[order], kind=state.kind[order],
-                 width=state.width)
-
-
 def test_scattered_body_order_is_detected(monkeypatch):
     """The lattice pile in its own (row) order has neighbours a few places apart in memory; a
     random permutation of the same bodies spreads them over ~0.29 N (the median of |i - j|
@@ -112,7 +106,7 @@ def test_scattered_body_order_is_detected(monkeypatch):
     from granimpact.dem.neighbors import NeighborSearch, pair_index_span
 
     s = State(**lattice_system(n=2000, width=40.0, seed=2, vscale=0.0))
-    shuffled = _permuted(s, np.random.default_rng(0).permutation(s.n))
+    shuffled = s.take(np.random.default_rng(0).permutation(s.n))
     ordered_span = pair_index_span(NeighborSearch().build(s))
     scattered_span = pair_index_span(NeighborSearch().build(shuffled))
     assert ordered_span <= 2 * 40  # within two rows of 40 d

@@ -37,11 +37,6 @@ def pile(n=2000, width=40.0):
     return s
 
 
-def permuted(s: State, order) -> State:
-    return State(**{f.name: (getattr(s, f.name)[order] if f.name in simulation_mod._PER_BODY
-                             else getattr(s, f.name)) for f in dataclasses.fields(State)})
-
-
 def sim_of(state, reorder, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # the accuracy-bound notice
@@ -105,7 +100,7 @@ def assert_matches(sim, ref, order):
 
 
 def test_scattered_bodies_are_sorted_in_memory_and_the_caller_keeps_its_order(reference, shuffle):
-    state = permuted(pile(), shuffle)
+    state = pile().take(shuffle)
     assert pair_index_span(NeighborSearch().build(state)) > 0.2 * state.n
     sim = sim_of(state, "on")
     assert sim.sorts == 1 and sim.state is state  # the caller's object, in its order
@@ -118,7 +113,7 @@ def test_scattered_bodies_are_sorted_in_memory_and_the_caller_keeps_its_order(re
 
 
 def test_a_resort_in_mid_run_carries_springs_and_forces(reference, shuffle):
-    sim = sim_of(permuted(pile(), shuffle), "off")
+    sim = sim_of(pile().take(shuffle), "off")
     assert sim.sorts == 0
     sim.run(150)
     assert_matches(sim, reference[0], shuffle)  # the given (scattered) order: the same run
@@ -131,31 +126,31 @@ def test_a_resort_in_mid_run_carries_springs_and_forces(reference, shuffle):
 
 def test_resort_is_triggered_by_rebuilds(monkeypatch, shuffle):
     monkeypatch.setattr(simulation_mod, "ORDER_CHECK_BUILDS", 1)
-    sim = sim_of(permuted(pile(), shuffle), "off")
+    sim = sim_of(pile().take(shuffle), "off")
     sim.reorder = "on"  # from now on the rebuilds check the order
     sim.run(300)
     assert sim.sorts == 1 and pair_index_span(sim.clist) < 100
 
 
 def test_auto_sorts_large_states_only_and_off_warns(monkeypatch, shuffle):
-    state = permuted(pile(), shuffle)
+    state = pile().take(shuffle)
     assert sim_of(state, "auto").sorts == 0  # 2,000 bodies: below ORDER_CHECK_BODIES
     monkeypatch.setattr(simulation_mod, "ORDER_CHECK_BODIES", 1000)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        assert sim_of(permuted(pile(), shuffle), "auto").sorts == 1
+        assert sim_of(pile().take(shuffle), "auto").sorts == 1
         ordered = sim_of(pile(), "auto")
     assert ordered.sorts == 0 and ordered.tag is None  # already in order: nothing to do
     assert not [w for w in caught if "spatial order" in str(w.message)]
     with pytest.warns(RuntimeWarning, match="spatial order"):
-        assert Simulation(permuted(pile(), shuffle), CFG, dt=0.02, gravity=0.02, threads=1,
+        assert Simulation(pile().take(shuffle), CFG, dt=0.02, gravity=0.02, threads=1,
                           reorder="off").sorts == 0
     with pytest.raises(Exception, match="run.reorder"):
         Simulation(pile(), CFG, dt=0.02, gravity=0.02, reorder="sometimes")
 
 
 def test_resorted_checkpoint_restarts_bit_identically(shuffle):
-    state = permuted(pile(), shuffle)
+    state = pile().take(shuffle)
     sim = sim_of(state, "on")
     sim.run(100)
     arrays = sim.checkpoint_arrays()
@@ -163,9 +158,8 @@ def test_resorted_checkpoint_restarts_bit_identically(shuffle):
     sim.run(100)
     # a new simulation of the checkpoint's state (in body-id order) picks its own order when
     # made; restoring puts the checkpoint's back, and the run goes on to the bit
-    fresh = State(**{f.name: (np.copy(arrays[f.name]) if f.name in simulation_mod._PER_BODY
-                              else arrays[f.name]) for f in dataclasses.fields(State)
-                     if f.name != "shapes"})
+    fresh = State(**{f.name: (np.copy(v) if isinstance(v := arrays[f.name], np.ndarray)
+                              else v) for f in dataclasses.fields(State) if f.name != "shapes"})
     again = sim_of(fresh, "on")
     again.restore(arrays)
     again.run(100)
@@ -178,7 +172,7 @@ def test_constrain_and_append_use_body_ids(shuffle):
     """Index arguments are body ids: holding the intruder (the last body) still holds it after
     a re-sort moved it in memory, and a body appended later is the next id."""
     last = len(shuffle) - 1  # the intruder, appended last
-    state = permuted(pile(), np.concatenate([shuffle[shuffle != last], [last]]))
+    state = pile().take(np.concatenate([shuffle[shuffle != last], [last]]))
     assert state.kind[last] == 2
     sim = sim_of(state, "on")
     assert sim.sorts == 1 and sim._mem(last) != last
@@ -215,7 +209,7 @@ def test_impact_on_a_shuffled_bed_matches_the_ordered_bed(tiny_bed, monkeypatch,
     i, j, sp = inv[h["i"]], inv[h["j"]], np.array(h["spring"])
     flip = i > j
     sp[flip] *= -1.0  # the spring of i relative to j (all bed pairs are disk pairs)
-    shuffled = dataclasses.replace(tiny_bed, state=permuted(tiny_bed.state, order), history={
+    shuffled = dataclasses.replace(tiny_bed, state=tiny_bed.state.take(order), history={
         "i": np.minimum(i, j).astype(np.int32), "j": np.maximum(i, j).astype(np.int32),
         "spring": sp})
     runs = {}
@@ -246,7 +240,7 @@ def test_resorted_run_is_bit_identical_for_any_thread_count(shuffle):
     for threads in (1, 2):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            sim = Simulation(permuted(pile(), shuffle), CFG, dt=0.02, gravity=0.02,
+            sim = Simulation(pile().take(shuffle), CFG, dt=0.02, gravity=0.02,
                              threads=threads, reorder="on")
         sim.run(200)
         assert sim.sorts == 1

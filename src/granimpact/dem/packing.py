@@ -187,9 +187,9 @@ def compacted_state(bed, contact, skin: float = 0.3,
     # every phase's step at most DAMP_DT_FRACTION of its law's stability bound: beds of very
     # light grains step more finely than asked instead of being refused by the engine
     masses = pair_masses(state)
-    bound = DAMP_DT_FRACTION * timestep_bounds(frictionless, masses).stability
-    fall_dt = min(bed.compact_dt, bound)
-    damp_dt = min(bed.compact_damp_dt, bound)
+    cap = DAMP_DT_FRACTION * timestep_bounds(frictionless, masses).stability
+    fall_dt = min(bed.compact_dt, cap)
+    damp_dt = min(bed.compact_damp_dt, cap)
     relax_dt = min(bed.compact_dt, DAMP_DT_FRACTION * timestep_bounds(contact, masses).stability)
 
     def simulation(law, dt, drag, history=None):

@@ -39,9 +39,7 @@ ORDER_CHECK_BUILDS = 20
 #: ``reorder``: "auto" re-sorts scattered bodies from ORDER_CHECK_BODIES on, "on" at any size,
 #: "off" keeps the order given (and warns when it is scattered)
 REORDER_MODES = ("auto", "on", "off")
-#: per-body fields of `State` (the memory order permutes them all) and those a step changes
-_PER_BODY = ("pos", "vel", "omega", "radius", "mass", "kind", "force", "torque", "theta",
-             "shape_id", "inertia")
+#: the per-body fields of `State` that a step changes
 _DYNAMIC = ("pos", "vel", "omega", "theta", "force", "torque")
 
 
@@ -179,11 +177,9 @@ class Simulation:
         perm = tile_order(self._s.pos)
         if np.array_equal(perm, np.arange(len(perm))):
             return
-        if self.tag is None:  # the caller's state keeps its order: step a copy from now on
-            self._s = self.state.copy()
-        s, old = self._s, self.clist
-        for k in _PER_BODY:
-            setattr(s, k, np.ascontiguousarray(getattr(s, k)[perm]))
+        # a new object: the caller's state keeps its order
+        s, old = self._s.take(perm), self.clist
+        self._s = s
         self.fix_x, self.fix_rot = self.fix_x[perm], self.fix_rot[perm]
         self._set_tag(perm if self.tag is None else self.tag[perm])
         self._derive()
@@ -194,6 +190,13 @@ class Simulation:
         new.builds = old.builds + 1
         self._use_list(new)
         self.sorts += 1
+
+    def _sorted_if_due(self) -> State:
+        """The stepped state, re-sorted first if a rebuild found it scattered (at a segment's
+        start: never inside a kernel call or between a segment's mark and its replay)."""
+        if self._sort_due:
+            self._sort()
+        return self._s
 
     def _set_tag(self, tag) -> None:
         self.tag = np.ascontiguousarray(tag, dtype=np.int64)
@@ -214,8 +217,7 @@ class Simulation:
             if pub.n > len(tag):
                 self._set_tag(np.concatenate([tag, np.arange(len(tag), pub.n)]))
                 tag = self.tag
-            self._s = State(**{k: getattr(pub, k)[tag] for k in _PER_BODY}, width=pub.width,
-                            time=pub.time, shapes=pub.shapes)
+            self._s = pub.take(tag)
             return
         s = self._s
         for k in _DYNAMIC:
@@ -251,7 +253,7 @@ class Simulation:
         self._use_list(self.search.build(self._s, self.clist))
         self.epair = np.zeros(self.clist.n_pairs)
         if self.clist.builds % ORDER_CHECK_BUILDS == 0 and self._scattered(at_refresh=False):
-            self._sort_due = True  # at the next segment's start (`_sort`)
+            self._sort_due = True  # at the next segment's start (`_sorted_if_due`)
 
     def _forces(self, want_energy: bool, half_dt: float = 0.0, spring_dt: float | None = None) -> None:
         s, c = self._s, self.clist
@@ -328,9 +330,7 @@ class Simulation:
         thr2, thr2_big = self._thresholds()
         actions = bool(writers) or bool(stops)
         for _ in range(int(nsteps)):
-            if self._sort_due:
-                self._sort()
-                s = self._s
+            s = self._sorted_if_due()
             moved = kernels.kick_drift(s.pos, s.vel, s.omega, s.theta, self.inv_mass,
                                        self.inv_inertia, s.kind, s.force, s.torque,
                                        self.gravity, self.drag, self.dt, s.width,
@@ -372,9 +372,7 @@ class Simulation:
         end = self.steps + nsteps
         while self.steps < end:
             mark = None  # the last segment's copies go before the next are taken
-            if self._sort_due:
-                self._sort()
-                s = self._s
+            s = self._sorted_if_due()
             s0 = self.steps
             stop_at = end
             if self.check_every:
@@ -452,13 +450,12 @@ class Simulation:
         s = self._s
         return {"steps": self.steps, "time": s.time, "clist": self.clist, "prow": self.prow,
                 "spring": self.clist.spring.copy(), "epair": self.epair.copy(),
-                **{k: getattr(s, k).copy() for k in ("pos", "vel", "omega", "theta", "force",
-                                                     "torque")}}
+                **{k: getattr(s, k).copy() for k in _DYNAMIC}}
 
     def _back_to(self, mark: dict, step: int, plan: "_RowPlan") -> None:
         """Go back to ``mark`` and run again up to ``step`` (same steps, same bits)."""
         s = self._s
-        for k in ("pos", "vel", "omega", "theta", "force", "torque"):
+        for k in _DYNAMIC:
             getattr(s, k)[...] = mark[k]
         s.time = mark["time"]
         self.steps = mark["steps"]
@@ -640,8 +637,7 @@ class Simulation:
             self._s = s
         else:
             self._set_tag(arrays["tag"])
-            self._s = State(**{k: getattr(s, k)[self.tag] for k in _PER_BODY}, width=s.width,
-                            time=s.time, shapes=s.shapes)
+            self._s = s.take(self.tag)
         self.fix_x, self.fix_rot = (a if self.tag is None else a[self.tag] for a in fix)
         self.sorts = int(arrays.get("sorts", 0))
         self._derive()

@@ -92,11 +92,20 @@ class State:
     def shape_table(self) -> "ShapeTable":
         return ShapeTable.of(self.shapes)
 
-    def copy(self) -> "State":
+    def _mapped(self, fn) -> "State":
+        """A new state with ``fn`` applied to every per-body array (the box, time and shapes
+        kept; shapes are immutable: shared)."""
         kw = {f.name: getattr(self, f.name) for f in fields(self)}
-        out = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in kw.items()}
-        out["shapes"] = list(self.shapes)  # shapes are immutable: shared
+        out = {k: (fn(v) if isinstance(v, np.ndarray) else v) for k, v in kw.items()}
+        out["shapes"] = list(self.shapes)
         return State(**out)
+
+    def copy(self) -> "State":
+        return self._mapped(np.copy)
+
+    def take(self, order) -> "State":
+        """The bodies ``order`` (indices), in that order, as a new state."""
+        return self._mapped(lambda a: a[order])
 
     def append(self, pos, vel, omega, radius, mass, kind, shape=None, theta: float = 0.0) -> int:
         """Add one body (e.g. an intruder); returns its index. With ``shape`` (a
