@@ -65,3 +65,26 @@ def test_cell_list_finds_exactly_the_pairs_within_the_cut(seed, skin, width, n):
         assert np.all(c.j[slots] == b)
         assert len(slots) == np.count_nonzero(c.j == b)
         assert np.all(first[slots] < b)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_dense_bed_under_sparse_ejecta(threads):
+    # the threads share the cells out by their number of candidates: a dense layer under a
+    # tall, nearly empty region (splashed grains) puts most of the cell rows above the work
+    import numba
+
+    rng = np.random.default_rng(7)
+    s = random_system(n=500, width=12.3, seed=5)
+    s.pos[24:, 1] = rng.uniform(1.0, 12.0, s.n - 24)  # packed at the bottom
+    s.pos[24:44, 1] = rng.uniform(40.0, 120.0, 20)  # a few far above
+    search = NeighborSearch(skin=0.3, skin_big=1.0, big_radius=1.5)
+    old = numba.get_num_threads()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        c = search.build(s)
+    finally:
+        numba.set_num_threads(old)
+    found = {(i, int(j)) for i in range(s.n) for j in c.j[c.start[i]:c.start[i + 1]]}
+    expected = brute_force(s, search.skin, search.skin_big, search.big_radius)
+    assert len(expected) > 2 * 480
+    assert found == expected

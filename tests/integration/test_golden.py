@@ -1,8 +1,14 @@
 """Bit identity across refactors: rerun the fixed small impacts of tests/data/make_golden.py and
 compare every dataset and attribute of the run file with the stored ones.
 
-The stored files were made before the package was reorganised; any change in the order of
-floating-point operations shows up here as a failed `np.array_equal`.
+The stored files pin the results to the last bit: any change in the order of floating-point
+operations shows up here as a failed `np.array_equal`. They were made again (tests/data/
+make_golden.py) when the force passes were compiled per contact law and rewritten as one loop
+over the pair slots, which changed the last bits of each force (the compiler's fused
+multiply-adds are formed differently). The impacts of the old and the new engine started from
+the same bed agreed to 2.5e-13 d (model 1) and 2.1e-14 d (model 2) in the intruder's height
+over the 30 tau_c; the stored files differ more because the 300-grain bed itself is settled
+over some 50,000 steps, which turns round-off into a different packing.
 """
 
 from __future__ import annotations
@@ -49,6 +55,8 @@ def _subset(old, new, renamed=None) -> bool:
         return isinstance(new, dict) and all(
             renamed.get(k, k) in new and _subset(v, new[renamed.get(k, k)])
             for k, v in old.items() if k not in CODE_KEYS)
+    if isinstance(old, float) and isinstance(new, float) and old != old:
+        return new != new  # NaN (no rest reached, say) is NaN in both
     return old == new
 
 

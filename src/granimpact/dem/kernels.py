@@ -3,9 +3,14 @@
 One time step of velocity Verlet is three passes:
 1. `kick_drift`: v += a dt/2, x += v dt (and the rebuild test);
 2. `pair_forces`: the force of every pair slot into `fpair` (fx, fy on i, fn, ft, and the
-   lever-arm torque shift), springs updated in place;
-3. `sum_kick`: each body sums its own slots and its reverse slots in a fixed order, then
+   lever-arm torque shift), springs updated in place, and the load on its second member j
+   into `rload`, where j's loads lie next to each other;
+3. `sum_kick`: each body sums its own slots and its reverse loads in a fixed order, then
    v += a dt/2. No atomics, so results do not depend on thread scheduling.
+
+The contact law is compiled for the parameter table at hand: `contact.law_flags` says what
+holds for all its rows (a linear spring, no tangential spring), and the kernels take it as
+a compile-time constant (`contact.law_tag`), one compiled variant per combination.
 
 `advance` runs many steps in one call; between two of its steps, 3 and the next step's 1
 are one pass (`sum_kick_drift`). The per-body parts (`_sum_kick_body`, `_kick_drift_body`)
@@ -24,7 +29,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .contact import P_LEVER, WALL, contact_force
+from .contact import LAW_NO_SPRING, P_LEVER, WALL, contact_force, law_of
 from .contact_polygon import contact_velocity, pair_loads, polygon_contact
 from .neighbors import min_image
 
@@ -46,7 +51,7 @@ def shaped_geometry(g, b, pos, radius, theta, shape_of, vstart, verts, normals, 
 
 @nb.njit(inline="always", cache=True, fastmath={"contract"})
 def shaped_pair(g, b, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, verts, normals,
-                rounding, sx, sy, dt, prm, row, width):
+                rounding, sx, sy, dt, prm, row, width, law=0):
     """One contact of disk g with shaped body b through `contact_force`.
 
     The law gets the polygon's overlap and normal as a disk pair of radii (r_g, rounding) at
@@ -73,7 +78,8 @@ def shaped_pair(g, b, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, v
     d = max(dist, MIN_CORE_DISTANCE)
     sid = shape_of[b]
     hit, fx, fy, fn, ft, sx, sy, en, _ = contact_force(
-        d * nx, d * ny, radius[g], rounding[sid], cvx, cvy, 0.0, 0.0, m_eff, sx, sy, dt, prm, row)
+        d * nx, d * ny, radius[g], rounding[sid], cvx, cvy, 0.0, 0.0, m_eff, sx, sy, dt, prm, row,
+        law)
     if not hit:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1
     fgx, fgy, fbx, fby, tg, tb = pair_loads(nx, ny, fn, ft, lx, ly, ax, ay)
@@ -85,63 +91,80 @@ SHAPED = 16
 
 
 @nb.njit(parallel=True, cache=True)
-def pair_rows(kind, shape_of, start, pj):
-    """Per pair slot, the row of the flat parameter table (3 k_i + k_j), plus `SHAPED` when a
-    member is a shaped body: one sequential read in the force pass instead of two kinds and
-    two shape ids of scattered bodies."""
+def slot_tables(kind, shape_of, start, pj, rstart, rev):
+    """What the force pass reads per pair slot, made once per contact list: the row of the
+    flat parameter table (3 k_i + k_j, plus `SHAPED` when a member is a shaped body: one
+    sequential read instead of two kinds and two shape ids of scattered bodies), the first
+    member i, and the slot's place among its second member's reverse loads."""
     n = start.shape[0] - 1
-    out = np.empty(pj.shape[0], np.int32)
+    prow = np.empty(pj.shape[0], np.int32)
+    pi = np.empty(pj.shape[0], np.int32)
+    rpos = np.empty(pj.shape[0], np.int64)
     for i in nb.prange(n):
         for p in range(start[i], start[i + 1]):
             j = pj[p]
             r = 3 * np.int32(kind[i]) + np.int32(kind[j])
             if shape_of[i] >= 0 or shape_of[j] >= 0:
                 r += SHAPED
-            out[p] = r
-    return out
+            prow[p] = r
+            pi[p] = i
+        for q in range(rstart[i], rstart[i + 1]):
+            rpos[rev[q]] = q
+    return prow, pi, rpos
 
 
 @nb.njit(parallel=True, cache=True, fastmath={"contract"})
-def pair_forces(pos, vel, omega, radius, inv_mass, start, pj, prow, spring, fpair, epair,
-                rows, width, dt, want_energy, theta, shape_of, vstart, verts, normals,
-                rounding):
-    n = pos.shape[0]
-    for i in nb.prange(n):
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        vxi = vel[i, 0]
-        vyi = vel[i, 1]
-        wi = omega[i]
-        ri = radius[i]
-        imi = inv_mass[i]
-        for p in range(start[i], start[i + 1]):
-            j = pj[p]
-            row = prow[p]
-            if row >= SHAPED:
-                _shaped_slot(i, j, p, row - SHAPED, pos, vel, omega, radius, theta, inv_mass,
-                             spring, fpair, epair, rows, width, dt, want_energy, shape_of,
-                             vstart, verts, normals, rounding)
-                continue
-            dx = min_image(xi - pos[j, 0], width)
-            dy = yi - pos[j, 1]
-            m_eff = 1.0 / (imi + inv_mass[j])
-            hit, fx, fy, fn, ft, sx, sy, en, shift = contact_force(
-                dx, dy, ri, radius[j], vxi - vel[j, 0], vyi - vel[j, 1],
-                wi, omega[j], m_eff, spring[p, 0], spring[p, 1], dt, rows, row)
-            fpair[p, 0] = fx
-            fpair[p, 1] = fy
-            fpair[p, 2] = fn
-            fpair[p, 3] = ft
-            fpair[p, 4] = shift
-            spring[p, 0] = sx
-            spring[p, 1] = sy
-            if want_energy:
-                epair[p] = en
+def pair_forces(pos, vel, omega, radius, inv_mass, pi, pj, prow, spring, fpair, epair, rows,
+                width, dt, want_energy, theta, shape_of, vstart, verts, normals, rounding,
+                rpos, rload, tag):
+    """The force of every pair slot p = (pi[p], pj[p]) into ``fpair[p]``, springs updated
+    in place, and what the slot gives its second member into ``rload[rpos[p]]`` (`_body_sum`).
+    One flat loop over the slots: rows of a few slots each cost a mispredicted loop exit per
+    body. ``tag``: the `contact.law_tag` of ``rows``' `contact.law_flags`."""
+    for p in nb.prange(pj.shape[0]):
+        law = law_of(tag)  # inside the loop, where the outlined parallel body sees a constant
+        i = pi[p]
+        j = pj[p]
+        row = prow[p]
+        if row >= SHAPED:
+            # the call also keeps the loop from being vectorised: the vector form, all
+            # gathers, measured 1.4x slower on the development machine
+            _shaped_slot(i, j, p, row - SHAPED, pos, vel, omega, radius, theta, inv_mass,
+                         spring, fpair, epair, rows, width, dt, want_energy, shape_of,
+                         vstart, verts, normals, rounding, rpos, rload, law)
+            continue
+        dx = min_image(pos[i, 0] - pos[j, 0], width)
+        dy = pos[i, 1] - pos[j, 1]
+        m_eff = 1.0 / (inv_mass[i] + inv_mass[j])
+        if law & LAW_NO_SPRING:
+            sx0 = 0.0  # the law reads no spring (and sets it to 0, as the general law does)
+            sy0 = 0.0
+        else:
+            sx0 = spring[p, 0]
+            sy0 = spring[p, 1]
+        hit, fx, fy, fn, ft, sx, sy, en, shift = contact_force(
+            dx, dy, radius[i], radius[j], vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1],
+            omega[i], omega[j], m_eff, sx0, sy0, dt, rows, row, law)
+        fpair[p, 0] = fx
+        fpair[p, 1] = fy
+        fpair[p, 2] = fn
+        fpair[p, 3] = ft
+        fpair[p, 4] = shift
+        spring[p, 0] = sx
+        spring[p, 1] = sy
+        if want_energy:
+            epair[p] = en
+        q = rpos[p]
+        rload[q, 0] = -fx
+        rload[q, 1] = -fy
+        rload[q, 2] = ft
+        rload[q, 3] = shift
 
 
 @nb.njit(cache=True, fastmath={"contract"})
 def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring, fpair, epair,
-                 rows, width, dt, want_energy, shape_of, vstart, verts, normals, rounding):
+                 rows, width, dt, want_energy, shape_of, vstart, verts, normals, rounding, rpos,
+                 rload, law):
     """Pair slot p = (i, j) with a shaped member; pairs of two shaped bodies do not interact."""
     m_eff = 1.0 / (inv_mass[i] + inv_mass[j])
     hit = False
@@ -151,17 +174,20 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring,
     if g_first:
         hit, fx, fy, fn, ft, sx, sy, en, tg, tb, feat = shaped_pair(
             i, j, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, verts, normals,
-            rounding, spring[p, 0], spring[p, 1], dt, rows, row, width)
+            rounding, spring[p, 0], spring[p, 1], dt, rows, row, width, law)
     elif shape_of[j] < 0:
         hit, fx, fy, fn, ft, sx, sy, en, tg, tb, feat = shaped_pair(
             j, i, pos, vel, omega, radius, theta, m_eff, shape_of, vstart, verts, normals,
-            rounding, spring[p, 0], spring[p, 1], dt, rows, row, width)
+            rounding, spring[p, 0], spring[p, 1], dt, rows, row, width, law)
     else:
         fx = fy = fn = ft = sx = sy = en = tg = tb = 0.0
         feat = -1
+    q = rpos[p]
     if not hit:
         for c in range(8):
             fpair[p, c] = 0.0
+        for c in range(4):
+            rload[q, c] = 0.0
         spring[p, 0] = 0.0
         spring[p, 1] = 0.0
         if want_energy:
@@ -176,6 +202,10 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring,
     fpair[p, 5] = tg if g_first else tb
     fpair[p, 6] = tb if g_first else tg
     fpair[p, 7] = feat + 1.0
+    rload[q, 0] = -fpair[p, 0]
+    rload[q, 1] = -fpair[p, 1]
+    rload[q, 2] = 0.0  # the torque on j is explicit
+    rload[q, 3] = fpair[p, 6]
     spring[p, 0] = sx
     spring[p, 1] = sy
     if want_energy:
@@ -183,14 +213,16 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring,
 
 
 @nb.njit(inline="always", cache=True)
-def _body_sum(i, radius, start, rstart, rev, fpair):
-    """Contact force (fx, fy) and torque on body i: its own slots, then its reverse slots,
-    each in slot order (a fixed order: no atomics, the same bits for any thread count)."""
+def _body_sum(i, radius, start, rstart, fpair, rload):
+    """Contact force (fx, fy) and torque on body i: its own slots, then its reverse loads
+    (`pair_forces`), each in slot order (a fixed order: no atomics, the same bits for any
+    thread count). The reverse loads lie in one run per body, so this reads no scattered
+    slots."""
     fx = 0.0
     fy = 0.0
     tq = 0.0
     shift = 0.0
-    tqx = 0.0  # explicit torques of pairs with a shaped body
+    tqx = 0.0  # explicit torques on i of its own slots with a shaped body
     shaped = False
     for p in range(start[i], start[i + 1]):
         fx += fpair[p, 0]
@@ -202,17 +234,12 @@ def _body_sum(i, radius, start, rstart, rev, fpair):
             tq += fpair[p, 3]
             shift += fpair[p, 4]
     for q in range(rstart[i], rstart[i + 1]):
-        p = rev[q]
-        fx -= fpair[p, 0]
-        fy -= fpair[p, 1]
-        if fpair[p, 7] != 0.0:
-            tqx += fpair[p, 6]
-            shaped = True
-        else:
-            tq += fpair[p, 3]
-            shift += fpair[p, 4]
+        fx += rload[q, 0]
+        fy += rload[q, 1]
+        tq += rload[q, 2]
+        shift += rload[q, 3]
     # torque -(r_i - x/2) ft summed as -r_i sum(ft) + sum(x ft / 2); the shift is 0 with
-    # the radius lever arm
+    # the radius lever arm (a reverse load of a shaped pair brings its torque as a shift)
     tq = tq * -radius[i] + shift
     if shaped:
         tq += tqx
@@ -220,11 +247,11 @@ def _body_sum(i, radius, start, rstart, rev, fpair):
 
 
 @nb.njit(inline="always", cache=True)
-def _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev,
+def _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rload,
                    fpair, force, torque, gravity, drag, half_dt, fix_x, fix_rot):
     """Body i's force and torque into ``force`` / ``torque``, then its second half kick;
     False for a wall particle (fixed: no kick)."""
-    fx, fy, tq = _body_sum(i, radius, start, rstart, rev, fpair)
+    fx, fy, tq = _body_sum(i, radius, start, rstart, fpair, rload)
     force[i, 0] = fx
     force[i, 1] = fy
     torque[i] = tq
@@ -285,11 +312,11 @@ def _kick_drift_body(i, pos, vel, omega, theta, inv_mass, inv_inertia, force, to
 
 
 @nb.njit(parallel=True, cache=True)
-def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev, fpair,
+def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rload, fpair,
              force, torque, gravity, drag, half_dt, fix_x, fix_rot):
     n = vel.shape[0]
     for i in nb.prange(n):
-        _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev,
+        _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rload,
                        fpair, force, torque, gravity, drag, half_dt, fix_x, fix_rot)
 
 
@@ -312,22 +339,28 @@ def kick_drift(pos, vel, omega, theta, inv_mass, inv_inertia, kind, force, torqu
     return moved
 
 
-@nb.njit(cache=True)
+#: bodies or pair slots per block of the energy sums: the blocks are summed in parallel, each
+#: in order, then the block sums in order, so the bits do not depend on the thread count
+ENERGY_BLOCK = 1024
+
+
+@nb.njit(inline="always", cache=True)
+def _energy_terms(i, pos, vel, omega, mass, inv_inertia, gravity, terms):
+    """Body i's kinetic energy of translation and of rotation and its potential energy."""
+    terms[i, 0] = 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
+    if inv_inertia[i] > 0:
+        terms[i, 1] = 0.5 * omega[i] ** 2 / inv_inertia[i]
+    terms[i, 2] = mass[i] * gravity * pos[i, 1]
+
+
+@nb.njit(parallel=True, cache=True)
 def energies(pos, vel, omega, mass, inv_inertia, kind, gravity, epair):
     """(kinetic, gravitational potential, elastic) energy of the mobile bodies and contacts."""
-    ek = 0.0
-    ep = 0.0
-    for i in range(pos.shape[0]):
-        if kind[i] == WALL:
-            continue
-        ek += 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
-        if inv_inertia[i] > 0:
-            ek += 0.5 * omega[i] ** 2 / inv_inertia[i]
-        ep += mass[i] * gravity * pos[i, 1]
-    ee = 0.0
-    for p in range(epair.shape[0]):
-        ee += epair[p]
-    return ek, ep, ee
+    terms = np.zeros((pos.shape[0], 3))
+    for i in nb.prange(pos.shape[0]):
+        if kind[i] != WALL:
+            _energy_terms(i, pos, vel, omega, mass, inv_inertia, gravity, terms)
+    return energy_sums(terms, kind, inv_inertia, epair)
 
 
 @nb.njit(cache=True)
@@ -407,7 +440,7 @@ def region_forces(b, start, rstart, rev, fpair, feature_region, n_regions):
 
 @nb.njit(parallel=True, cache=True)
 def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, kind, start,
-                   rstart, rev, fpair, force, torque, gravity, drag, dt, width, fix_x, fix_rot,
+                   rstart, rload, fpair, force, torque, gravity, drag, dt, width, fix_x, fix_rot,
                    pos_at_build, is_big, thr2, thr2_big, shape_of, theta_at_build, terms,
                    want_terms, rec, stash):
     """`sum_kick` of one step and `kick_drift` of the next in one pass over the bodies (one
@@ -420,14 +453,11 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
     moved = 0
     for i in nb.prange(n):
         if not _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start,
-                              rstart, rev, fpair, force, torque, gravity, drag, half_dt, fix_x,
+                              rstart, rload, fpair, force, torque, gravity, drag, half_dt, fix_x,
                               fix_rot):
             continue
         if want_terms:
-            terms[i, 0] = 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
-            if inv_inertia[i] > 0:
-                terms[i, 1] = 0.5 * omega[i] ** 2 / inv_inertia[i]
-            terms[i, 2] = mass[i] * gravity * pos[i, 1]
+            _energy_terms(i, pos, vel, omega, mass, inv_inertia, gravity, terms)
         if i == rec:
             _stash_body(i, pos, vel, omega, theta, stash)
         # the next step's half kick and drift
@@ -437,21 +467,39 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
     return moved
 
 
-@nb.njit(cache=True)
+@nb.njit(parallel=True, cache=True)
 def energy_sums(terms, kind, inv_inertia, epair):
-    """`energies` from the per-body terms of `sum_kick_drift`, summed in the same order."""
+    """The energies from the per-body terms (`_energy_terms`) and the pair energies, summed
+    in blocks of `ENERGY_BLOCK` (see there)."""
+    nbody = (terms.shape[0] + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+    nslot = (epair.shape[0] + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+    part = np.zeros((nbody + nslot, 3))
+    for b in nb.prange(nbody + nslot):
+        if b < nbody:
+            ek = 0.0
+            ep = 0.0
+            for i in range(b * ENERGY_BLOCK, min((b + 1) * ENERGY_BLOCK, terms.shape[0])):
+                if kind[i] == WALL:
+                    continue
+                ek += terms[i, 0]
+                if inv_inertia[i] > 0:
+                    ek += terms[i, 1]
+                ep += terms[i, 2]
+            part[b, 0] = ek
+            part[b, 1] = ep
+        else:
+            c = b - nbody
+            ee = 0.0
+            for p in range(c * ENERGY_BLOCK, min((c + 1) * ENERGY_BLOCK, epair.shape[0])):
+                ee += epair[p]
+            part[b, 2] = ee
     ek = 0.0
     ep = 0.0
-    for i in range(terms.shape[0]):
-        if kind[i] == WALL:
-            continue
-        ek += terms[i, 0]
-        if inv_inertia[i] > 0:
-            ek += terms[i, 1]
-        ep += terms[i, 2]
     ee = 0.0
-    for p in range(epair.shape[0]):
-        ee += epair[p]
+    for b in range(nbody + nslot):
+        ek += part[b, 0]
+        ep += part[b, 1]
+        ee += part[b, 2]
     return ek, ep, ee
 
 
@@ -465,8 +513,10 @@ ROW_COLUMNS = 14  # then fx, fy of each surface region of a shaped body
 def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, width,
             pos, vel, omega, theta, radius, mass, inv_mass, inv_inertia, kind, force, torque,
             fix_x, fix_rot, is_big, thr2, thr2_big, shape_of, vstart, verts, normals, rounding,
-            start, pj, prow, spring, fpair, epair, rstart, rev, pos_at_build, theta_at_build,
-            rows, rec, rec_every, feature_region, n_regions, out, energy_last):
+            start, pi, pj, prow, spring, fpair, epair, rstart, rev, rpos, rload,
+            pos_at_build,
+            theta_at_build, rows, tag, rec, rec_every, feature_region, n_regions, out,
+            energy_last):
     """Up to ``nmax`` velocity-Verlet steps in one call (no return to Python per step).
 
     Returns (steps completed, rebuild): with rebuild True, one more step has drifted and
@@ -499,16 +549,17 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
         step = steps0 + done
         recorded = rec >= 0 and rec_every > 0 and step % rec_every == 0
         want_e = recorded or (energy_last and done == nmax)
-        pair_forces(pos, vel, omega, radius, inv_mass, start, pj, prow, spring, fpair, epair,
-                    rows, width, dt, want_e, theta, shape_of, vstart, verts, normals, rounding)
+        pair_forces(pos, vel, omega, radius, inv_mass, pi, pj, prow, spring, fpair, epair,
+                    rows, width, dt, want_e, theta, shape_of, vstart, verts, normals, rounding,
+                    rpos, rload, tag)
         if done < nmax:  # a next step in this call: its kick and drift in the same pass
             drifted = sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass,
-                                     inv_inertia, kind, start, rstart, rev, fpair, force,
+                                     inv_inertia, kind, start, rstart, rload, fpair, force,
                                      torque, gravity, drag, dt, width, fix_x, fix_rot,
                                      pos_at_build, is_big, thr2, thr2_big, shape_of,
                                      theta_at_build, terms, recorded, rec, stash)
         else:
-            sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rev, fpair,
+            sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rload, fpair,
                      force, torque, gravity, drag, half_dt, fix_x, fix_rot)
             if rec >= 0:
                 _stash_body(rec, pos, vel, omega, theta, stash)

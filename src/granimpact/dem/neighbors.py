@@ -59,6 +59,10 @@ def _polygon_cut(body, disk, pos, radius, width, skin_big, theta, shape_of, vsta
                           radius[disk] + rounding[sid] + skin_big)
 
 
+#: runs of cells the threads share out in `_cell_pairs`
+CELL_CHUNKS = 64
+
+
 @nb.njit(parallel=True, cache=True)
 def _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, skin):
     """The pairs of small bodies within the cut, from a half stencil of cells: each cell
@@ -82,9 +86,18 @@ def _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, skin):
     pa = np.empty(bound[ncell], np.int32)
     pb = np.empty(bound[ncell], np.int32)
     got = np.zeros(ncell, np.int64)
-    for cy in nb.prange(ncy):
-        for cx in range(ncx):
-            c = cy * ncx + cx
+    # the threads take runs of cells with equal numbers of candidates, not equal numbers of
+    # cell rows: rows above a bed (ejecta) are nearly empty. Each cell writes its own range,
+    # so the split does not change the result
+    chunk = np.searchsorted(bound, np.linspace(0.0, bound[ncell], CELL_CHUNKS + 1)[1:-1])
+    edges = np.empty(CELL_CHUNKS + 1, np.int64)
+    edges[0] = 0
+    edges[1:-1] = chunk
+    edges[-1] = ncell
+    for k in nb.prange(CELL_CHUNKS):
+        for c in range(edges[k], edges[k + 1]):
+            cy = c // ncx
+            cx = c - cy * ncx
             o = bound[c]
             s1, e1 = _stencil(1, c, cx, cy, ncx, ncy, wide, cell_start)
             s2, e2 = _stencil(2, c, cx, cy, ncx, ncy, wide, cell_start)

@@ -18,7 +18,7 @@ from .._util.logs import compile_notice, compiled
 from ..errors import InputError, SimulationBlowup
 from . import kernels
 from ..kinds import GRAIN
-from .contact import ContactTable
+from .contact import ContactTable, law_flags, law_tag
 from .contact.timestep import check_timestep
 from .neighbors import (NeighborSearch, carry_permuted, pair_history, pair_index_span,
                         place_history, tile_order)
@@ -243,11 +243,18 @@ class Simulation:
         j = self._rtag[np.asarray(history["j"], np.int64)]
         return _ordered_pairs(i, j, history["spring"], self._s.shape_id)
 
+    @property
+    def law(self) -> np.ndarray:
+        """The `contact.law_tag` of the table as it is now (the table may be edited in place)."""
+        return law_tag(law_flags(self.table.rows))
+
     def _use_list(self, clist) -> None:
-        """Make ``clist`` the contact list, with its per-slot parameter rows."""
+        """Make ``clist`` the contact list, with its per-slot tables and reverse loads."""
         s = self._s
         self.clist = clist
-        self.prow = kernels.pair_rows(s.kind, s.shape_id, clist.start, clist.j)
+        self.prow, self.pi, self.rpos = kernels.slot_tables(s.kind, s.shape_id, clist.start,
+                                                            clist.j, clist.rstart, clist.rev)
+        self.rload = np.zeros((clist.n_pairs, 4))
 
     def _rebuild(self) -> None:
         self._use_list(self.search.build(self._s, self.clist))
@@ -257,13 +264,14 @@ class Simulation:
 
     def _forces(self, want_energy: bool, half_dt: float = 0.0, spring_dt: float | None = None) -> None:
         s, c = self._s, self.clist
-        kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.inv_mass, c.start, c.j,
-                            self.prow, c.spring, c.fpair, self.epair, self.table.rows, s.width,
-                            self.dt if spring_dt is None else spring_dt, want_energy, s.theta,
-                            *self._shape_args)
+        kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.inv_mass, self.pi, c.j,
+                            self.prow, c.spring, c.fpair, self.epair, self.table.rows,
+                            s.width, self.dt if spring_dt is None else spring_dt,
+                            want_energy, s.theta, *self._shape_args, self.rpos, self.rload,
+                            self.law)
         kernels.sum_kick(s.vel, s.omega, s.radius, self.inv_mass, self.inv_inertia, s.kind,
-                         c.start, c.rstart, c.rev, c.fpair, s.force, s.torque, self.gravity,
-                         self.drag, half_dt, self.fix_x, self.fix_rot)
+                         c.start, c.rstart, self.rload, c.fpair, s.force, s.torque,
+                         self.gravity, self.drag, half_dt, self.fix_x, self.fix_rot)
 
     def _needs_rebuild(self, moved: int) -> bool:
         # the displacement test holds with a fixed period too: a body beyond its limit could
@@ -432,9 +440,10 @@ class Simulation:
                 self.drag, s.width, s.pos, s.vel, s.omega, s.theta, s.radius, s.mass,
                 self.inv_mass, self.inv_inertia, s.kind, s.force, s.torque, self.fix_x,
                 self.fix_rot, self.is_big, thr2, thr2_big, sid, vstart, verts, normals,
-                rounding, c.start, c.j, self.prow, c.spring, c.fpair, self.epair, c.rstart,
-                c.rev, c.pos_at_build, c.theta_at_build, self.table.rows, self._mem(plan.index),
-                plan.every, plan.feature_region, plan.n_regions, out[k:], energy_last)
+                rounding, c.start, self.pi, c.j, self.prow, c.spring, c.fpair,
+                self.epair, c.rstart, c.rev, self.rpos, self.rload, c.pos_at_build,
+                c.theta_at_build, self.table.rows, self.law, self._mem(plan.index), plan.every,
+                plan.feature_region, plan.n_regions, out[k:], energy_last)
             self.steps = base + done
             k += done
             pending = False
@@ -448,7 +457,8 @@ class Simulation:
     def _mark(self) -> dict:
         """What a segment changes, to go back to its start (`_back_to`)."""
         s = self._s
-        return {"steps": self.steps, "time": s.time, "clist": self.clist, "prow": self.prow,
+        return {"steps": self.steps, "time": s.time, "clist": self.clist,
+                "tables": (self.prow, self.pi, self.rpos, self.rload),
                 "spring": self.clist.spring.copy(), "epair": self.epair.copy(),
                 **{k: getattr(s, k).copy() for k in _DYNAMIC}}
 
@@ -459,7 +469,8 @@ class Simulation:
             getattr(s, k)[...] = mark[k]
         s.time = mark["time"]
         self.steps = mark["steps"]
-        self.clist, self.prow = mark["clist"], mark["prow"]
+        self.clist = mark["clist"]
+        self.prow, self.pi, self.rpos, self.rload = mark["tables"]
         self.clist.spring[...] = mark["spring"]
         self.epair = mark["epair"]
         self._advance(step - self.steps, plan, None, False)

@@ -171,8 +171,8 @@ class ContactList:
 
     Row i holds partners ``j[start[i]:start[i+1]]`` sorted by index; the tangential spring and
     the last pair force live in the same slots. ``rev`` lists, for each body, the pair slots
-    where it is the second member, in slot order, so that force sums need no atomics and are
-    deterministic for any thread count.
+    where it is the second member, in slot order: the order in which the force sums add what
+    those slots give the body (no atomics, so the sums are the same for any thread count).
     """
 
     start: np.ndarray     # (N+1,) int64

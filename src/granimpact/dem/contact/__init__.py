@@ -13,12 +13,13 @@ mu |F_n|. Torque on i: -(lever arm) n x F_t with lever arm r_i - x/2 or r_i.
 
 from .damping import (MODE_MASS_VELOCITY, MODE_SCALE_FREE, gamma_exact, gamma_paper,
                       scale_free_coefficient)
-from .law import contact_force
+from .law import LAW_LINEAR_MV, LAW_NO_SPRING, contact_force, law_flags, law_of, law_tag
 from .table import (ETA_T_RATIO, GRAIN, INTRUDER, KIND_NAMES, N_PARAMS, P_ACTIVE, P_ALPHA,
                     P_CLAMP, P_DAMP, P_K, P_KT, P_LEVER, P_MODE, P_MU, P_ROTATE, P_SLIDE_DAMP,
                     WALL, ContactTable, damping_row, pair_table)
 
 __all__ = ["GRAIN", "WALL", "INTRUDER", "KIND_NAMES", "ContactTable", "contact_force",
+           "law_flags", "law_of", "law_tag", "LAW_LINEAR_MV", "LAW_NO_SPRING",
            "gamma_paper", "gamma_exact", "scale_free_coefficient", "damping_row", "pair_table",
            "MODE_MASS_VELOCITY", "MODE_SCALE_FREE", "ETA_T_RATIO", "N_PARAMS", "P_K", "P_ALPHA",
            "P_DAMP", "P_MODE", "P_KT", "P_MU", "P_ACTIVE", "P_LEVER", "P_ROTATE",

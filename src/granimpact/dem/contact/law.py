@@ -5,16 +5,69 @@ from __future__ import annotations
 import math
 
 import numba as nb
+import numpy as np
+from numba.extending import overload
+from numba.np.numpy_support import as_dtype
 
-from .damping import normal_dashpot
+from .damping import MODE_MASS_VELOCITY, normal_dashpot
 from .normal import power_spring
-from .table import (ETA_T_RATIO, P_ALPHA, P_CLAMP, P_DAMP, P_K, P_KT, P_LEVER, P_MODE, P_MU,
-                    P_ROTATE, P_SLIDE_DAMP)
+from .table import (ETA_T_RATIO, P_ACTIVE, P_ALPHA, P_CLAMP, P_DAMP, P_K, P_KT, P_LEVER, P_MODE,
+                    P_MU, P_ROTATE, P_SLIDE_DAMP)
 from .tangential import coulomb_cap, rotate_spring
 
 
+#: bits of ``law``: what holds for every row of the table, so the compiled law leaves the
+#: other branches out (`law_flags`); 0 is the general law, which reads everything per row
+LAW_LINEAR_MV = 1  # alpha = 1 and the mass-velocity dashpot
+LAW_NO_SPRING = 2  # k_t = 0 (kinetic friction only)
+LAW_CONTACT_LEVER = 4  # the tangential force acts at the contact point (lever r - x/2)
+LAW_NO_CLAMP = 8  # the normal force is not clamped at 0
+LAW_BITS = 4
+
+
+#: the law bits travel to the kernels as the dtypes of a tuple of empty arrays (`law_tag`):
+#: numba compiles a kernel per argument type, so each law gets its own compiled variant,
+#: which a call from Python reaches without a dispatch on a value
+_BIT_DTYPES = (np.int8, np.uint8)  # a clear bit, a set bit
+
+
+def law_tag(law: int) -> tuple:
+    """The tuple of empty arrays whose dtypes carry ``law`` into a kernel (`law_of`)."""
+    return tuple(np.zeros(0, _BIT_DTYPES[(law >> b) & 1]) for b in range(LAW_BITS))
+
+
+def law_of(tag) -> int:
+    """The law bits of a `law_tag`; inside a kernel a compile-time constant."""
+    return sum(_BIT_DTYPES.index(t.dtype.type) << b for b, t in enumerate(tag))
+
+
+@overload(law_of, inline="always")
+def _law_of(tag):
+    law = sum(_BIT_DTYPES.index(as_dtype(t.dtype).type) << b for b, t in enumerate(tag))
+    return lambda tag: law
+
+
+def law_flags(rows) -> int:
+    """The ``law`` bits that every active row of a parameter table (`ContactTable.rows`)
+    satisfies."""
+    act = rows[:, P_ACTIVE] != 0.0
+    if not act.any():
+        return 0
+    r = rows[act]
+    flags = 0
+    if np.all(r[:, P_ALPHA] == 1.0) and np.all(r[:, P_MODE] == MODE_MASS_VELOCITY):
+        flags |= LAW_LINEAR_MV
+    if np.all(r[:, P_KT] == 0.0):
+        flags |= LAW_NO_SPRING
+    if np.all(r[:, P_LEVER] != 0.0):
+        flags |= LAW_CONTACT_LEVER
+    if np.all(r[:, P_CLAMP] == 0.0):
+        flags |= LAW_NO_CLAMP
+    return flags
+
+
 @nb.njit(inline="always", cache=True, fastmath={"contract"})
-def contact_force(dx, dy, ri, rj, vx, vy, wi, wj, m_eff, sx, sy, dt, prm, row):
+def contact_force(dx, dy, ri, rj, vx, vy, wi, wj, m_eff, sx, sy, dt, prm, row, law=0):
     """Force on body i from one contact, and the updated tangential spring.
 
     dx, dy: r_i - r_j (minimum image, d); ri, rj: radii (d); vx, vy: v_i - v_j (d/tau_c); wi,
@@ -22,6 +75,8 @@ def contact_force(dx, dy, ri, rj, vx, vy, wi, wj, m_eff, sx, sy, dt, prm, row):
     counts as infinite mass); (sx, sy): tangential spring (d); dt: time step (tau_c); prm, row:
     the flat parameter table (`table.ContactTable.rows`) and the pair's row in it. The
     parameters are read as scalars: a row view per pair would cost a reference count each.
+    law: `LAW_*` bits true of every row (`law_flags`); the kernels pass it as a compile-time
+    constant, so a law with no tangential spring, say, is compiled without its arithmetic.
 
     Returns (in_contact, fx, fy, fn, ft, sx, sy, elastic_energy, tq_shift): the force on i
     (m d/tau_c^2), its normal part fn along n = (r_i - r_j)/|r_i - r_j| and tangential part ft
@@ -39,7 +94,6 @@ def contact_force(dx, dy, ri, rj, vx, vy, wi, wj, m_eff, sx, sy, dt, prm, row):
     ny = dy * inv_r
     x = rsum - r
     k = prm[row, P_K]
-    alpha = prm[row, P_ALPHA]
     # contact-point relative velocity: v_ij + (ri wi + rj wj) (n_y, -n_x)
     rw = ri * wi + rj * wj
     cvx = vx + rw * ny
@@ -47,28 +101,44 @@ def contact_force(dx, dy, ri, rj, vx, vy, wi, wj, m_eff, sx, sy, dt, prm, row):
     vn = cvx * nx + cvy * ny
     vtx = cvx - vn * nx
     vty = cvy - vn * ny
-    fel, energy, xa1 = power_spring(x, k, alpha)
-    kt = prm[row, P_KT] * xa1
-    eta = normal_dashpot(prm[row, P_MODE], prm[row, P_DAMP], m_eff, k, alpha, xa1)
+    if law & LAW_LINEAR_MV:
+        fel = k * x
+        energy = 0.5 * k * x * x
+        xa1 = 1.0
+        eta = prm[row, P_DAMP] * m_eff
+    else:
+        alpha = prm[row, P_ALPHA]
+        fel, energy, xa1 = power_spring(x, k, alpha)
+        eta = normal_dashpot(prm[row, P_MODE], prm[row, P_DAMP], m_eff, k, alpha, xa1)
     fn = fel - eta * vn
-    if prm[row, P_CLAMP] != 0.0 and fn < 0.0:
+    if not law & LAW_NO_CLAMP and prm[row, P_CLAMP] != 0.0 and fn < 0.0:
         fn = 0.0  # no attractive dashpot, here and in the Coulomb cap
     eta_t = ETA_T_RATIO * eta
-    if prm[row, P_ROTATE] != 0.0:
-        sx, sy = rotate_spring(sx, sy, nx, ny, kt, prm[row, P_MU] * abs(fn))
-    # project onto the tangent plane (after a rotation only round-off is left), then advance
-    sn = sx * nx + sy * ny
-    sx = sx - sn * nx + vtx * dt
-    sy = sy - sn * ny + vty * dt
-    ftx = -kt * sx - eta_t * vtx
-    fty = -kt * sy - eta_t * vty
-    ftx, fty, sx, sy = coulomb_cap(ftx, fty, sx, sy, vtx, vty, kt, eta_t,
-                                   prm[row, P_MU] * abs(fn), prm[row, P_SLIDE_DAMP] != 0.0)
-    if kt > 0.0:
-        energy += 0.5 * kt * (sx * sx + sy * sy)
+    fcap = prm[row, P_MU] * abs(fn)
+    if law & LAW_NO_SPRING:
+        # the sliding law without a spring: the trial force is the dashpot alone
+        ftx, fty, sx, sy = coulomb_cap(-eta_t * vtx, -eta_t * vty, 0.0, 0.0, vtx, vty, 0.0,
+                                       eta_t, fcap, False)
     else:
-        sx = 0.0
-        sy = 0.0
+        kt = prm[row, P_KT] * xa1
+        if prm[row, P_ROTATE] != 0.0:
+            sx, sy = rotate_spring(sx, sy, nx, ny, kt, fcap)
+        # project onto the tangent plane (after a rotation only round-off is left), advance
+        sn = sx * nx + sy * ny
+        sx = sx - sn * nx + vtx * dt
+        sy = sy - sn * ny + vty * dt
+        ftx = -kt * sx - eta_t * vtx
+        fty = -kt * sy - eta_t * vty
+        ftx, fty, sx, sy = coulomb_cap(ftx, fty, sx, sy, vtx, vty, kt, eta_t, fcap,
+                                       prm[row, P_SLIDE_DAMP] != 0.0)
+        if kt > 0.0:
+            energy += 0.5 * kt * (sx * sx + sy * sy)
+        else:
+            sx = 0.0
+            sy = 0.0
     ft = -ftx * ny + fty * nx
-    tq_shift = 0.5 * x * ft if prm[row, P_LEVER] != 0.0 else 0.0
+    if law & LAW_CONTACT_LEVER or prm[row, P_LEVER] != 0.0:
+        tq_shift = 0.5 * x * ft
+    else:
+        tq_shift = 0.0
     return True, fn * nx + ftx, fn * ny + fty, fn, ft, sx, sy, energy, tq_shift
