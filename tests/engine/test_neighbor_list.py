@@ -88,3 +88,28 @@ def test_dense_bed_under_sparse_ejecta(threads):
     expected = brute_force(s, search.skin, search.skin_big, search.big_radius)
     assert len(expected) > 2 * 480
     assert found == expected
+
+
+def test_springs_follow_their_pair_or_start_at_zero_without_carry():
+    # each listed pair gets a spring that encodes its ids; after the bodies move, a rebuild
+    # must give each pair still listed its own spring back, and zero to new pairs; with
+    # carry=False (a law with no tangential springs) the same pairs, every spring zero
+    s = random_system(n=400, width=12.3, seed=11)
+    search = NeighborSearch(skin=0.3, skin_big=1.0, big_radius=1.5)
+    old = search.build(s)
+    first = old.first()
+    old.spring[:, 0] = first + 1.0
+    old.spring[:, 1] = old.j + 0.5
+    s.pos[:, 1] += np.random.default_rng(3).normal(0.0, 0.05, s.n)
+    new = search.build(s, old)
+    bare = search.build(s, old, carry=False)
+    assert np.array_equal(new.start, bare.start) and np.array_equal(new.j, bare.j)
+    assert not bare.spring.any()
+    was = {(int(i), int(j)) for i, j in zip(first, old.j)}
+    nfirst = new.first()
+    kept = np.array([(int(i), int(j)) in was for i, j in zip(nfirst, new.j)])
+    assert 0 < kept.sum() < len(kept)  # some pairs kept, some new
+    assert np.array_equal(new.spring[kept, 0], nfirst[kept] + 1.0)
+    assert np.array_equal(new.spring[kept, 1], new.j[kept] + 0.5)
+    assert not new.spring[~kept].any()
+    assert new.builds == old.builds + 1 == bare.builds

@@ -356,6 +356,47 @@ def _reverse(start, pj, n):
 
 
 @nb.njit(cache=True)
+def _grid(pos, radius, big_radius, skin, width):
+    """The cell grid of the bodies no larger than ``big_radius``: (is_big, small bodies,
+    large bodies, cells along x, cells along y, cell size, lowest y). One pass instead of
+    the numpy masks, index lists and reductions it replaces, which cost a rebuild about as
+    much as the sort into cells."""
+    n = pos.shape[0]
+    is_big = np.empty(n, np.bool_)
+    nsmall = 0
+    rmax = 0.0
+    ymin = np.inf
+    ymax = -np.inf
+    for i in range(n):
+        is_big[i] = radius[i] > big_radius
+        if not is_big[i]:
+            nsmall += 1
+            rmax = max(rmax, radius[i])
+            ymin = min(ymin, pos[i, 1])
+            ymax = max(ymax, pos[i, 1])
+    small_idx = np.empty(nsmall, np.int64)
+    bigs = np.empty(n - nsmall, np.int64)
+    a = 0
+    b = 0
+    for i in range(n):
+        if is_big[i]:
+            bigs[b] = i
+            b += 1
+        else:
+            small_idx[a] = i
+            a += 1
+    if nsmall == 0:
+        rmax = 0.5
+        ymin = ymax = 0.0
+    cs = 2.0 * rmax + skin
+    ncx = int(width // cs)
+    if ncx < 3:  # the half stencil needs three distinct columns; else one column
+        ncx = 1
+    ncy = int((ymax - ymin) // cs) + 1
+    return is_big, small_idx, bigs, ncx, ncy, cs, ymin
+
+
+@nb.njit(cache=True)
 def _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncell):
     """The small bodies sorted into cells: (cell_start, items), cell c's members being
     items[cell_start[c]:cell_start[c + 1]]."""
@@ -390,23 +431,14 @@ class NeighborSearch:
         self.skin_big = float(max(skin_big, skin))
         self.big_radius = float(big_radius)
 
-    def build(self, state, old: ContactList | None = None) -> ContactList:
+    def build(self, state, old: ContactList | None = None, carry: bool = True) -> ContactList:
+        """The contact list of ``state``, with the springs of ``old`` carried over by pair
+        (``carry`` False: all springs start at zero, for a law without tangential springs,
+        whose springs are all zero anyway)."""
         pos, radius, kind, width = state.pos, state.radius, state.kind, state.width
         n = state.n
-        is_big = radius > self.big_radius
-        small_idx = np.flatnonzero(~is_big).astype(np.int64)
-        bigs = np.flatnonzero(is_big).astype(np.int64)
-        rmax = radius[small_idx].max() if small_idx.size else 0.5
-        cs = 2.0 * rmax + self.skin
-        ncx = int(width // cs)
-        if ncx < 3:  # the half stencil needs three distinct columns; else one column
-            ncx = 1
-        if small_idx.size:
-            ymin = pos[small_idx, 1].min()
-            ymax = pos[small_idx, 1].max()
-        else:
-            ymin = ymax = 0.0
-        ncy = int((ymax - ymin) // cs) + 1
+        is_big, small_idx, bigs, ncx, ncy, cs, ymin = _grid(pos, radius, self.big_radius,
+                                                             self.skin, width)
         cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
         t = state.shape_table()
         cells = _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, self.skin)
@@ -414,12 +446,12 @@ class NeighborSearch:
                          state.shape_id, t.vstart, t.verts, t.normals, t.rounding,
                          t.core_radius)
         start, pj = _build_rows(n, *cells, *big)
-        if old is not None and len(old.start) <= n + 1:
+        follows = old is not None and len(old.start) <= n + 1
+        if follows and carry:
             spring = _carry_springs(start, pj, old.start, old.j, old.spring)
-            builds = old.builds + 1
         else:
             spring = np.zeros((len(pj), 2))
-            builds = 1
+        builds = old.builds + 1 if follows else 1
         fpair = np.zeros((len(pj), 8))  # recomputed by the force pass before any use
         rstart, rev = _reverse(start, pj, n)
         return ContactList(start, pj, spring, fpair, rstart, rev, pos.copy(), builds,

@@ -18,7 +18,7 @@ from .._util.logs import compile_notice, compiled
 from ..errors import InputError, SimulationBlowup
 from . import kernels
 from ..kinds import GRAIN
-from .contact import ContactTable, law_flags, law_tag
+from .contact import LAW_NO_SPRING, ContactTable, law_flags, law_tag
 from .contact.timestep import check_timestep
 from .neighbors import (NeighborSearch, carry_permuted, pair_history, pair_index_span,
                         place_history, tile_order)
@@ -257,7 +257,9 @@ class Simulation:
         self.rload = np.zeros((clist.n_pairs, 4))
 
     def _rebuild(self) -> None:
-        self._use_list(self.search.build(self._s, self.clist))
+        # a law without tangential springs keeps every spring at zero: nothing to carry over
+        carry = not law_flags(self.table.rows) & LAW_NO_SPRING
+        self._use_list(self.search.build(self._s, self.clist, carry=carry))
         self.epair = np.zeros(self.clist.n_pairs)
         if self.clist.builds % ORDER_CHECK_BUILDS == 0 and self._scattered(at_refresh=False):
             self._sort_due = True  # at the next segment's start (`_sorted_if_due`)
