@@ -514,9 +514,8 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
             pos, vel, omega, theta, radius, mass, inv_mass, inv_inertia, kind, force, torque,
             fix_x, fix_rot, is_big, thr2, thr2_big, shape_of, vstart, verts, normals, rounding,
             start, pi, pj, prow, spring, fpair, epair, rstart, rev, rpos, rload,
-            pos_at_build,
-            theta_at_build, rows, tag, rec, rec_every, feature_region, n_regions, out,
-            energy_last):
+            pos_at_build, theta_at_build, rows, tag, rec, rec_every, feature_region, n_regions,
+            out, energy_last):
     """Up to ``nmax`` velocity-Verlet steps in one call (no return to Python per step).
 
     Returns (steps completed, rebuild): with rebuild True, one more step has drifted and

@@ -95,8 +95,7 @@ class Simulation:
         self.sorts = 0      # re-sorts so far
         self._sort_due = False
         self._synced = True  # ``state`` holds the latest step
-        self.contact = contact
-        self.table = ContactTable(contact)
+        self._use_contact(contact)
         self.dt = float(dt)
         self.gravity = contact.gravity if gravity is None else float(gravity)
         self.drag = float(drag)
@@ -243,11 +242,6 @@ class Simulation:
         j = self._rtag[np.asarray(history["j"], np.int64)]
         return _ordered_pairs(i, j, history["spring"], self._s.shape_id)
 
-    @property
-    def law(self) -> np.ndarray:
-        """The `contact.law_tag` of the table as it is now (the table may be edited in place)."""
-        return law_tag(law_flags(self.table.rows))
-
     def _use_list(self, clist) -> None:
         """Make ``clist`` the contact list, with its per-slot tables and reverse loads."""
         s = self._s
@@ -258,7 +252,7 @@ class Simulation:
 
     def _rebuild(self) -> None:
         # a law without tangential springs keeps every spring at zero: nothing to carry over
-        carry = not law_flags(self.table.rows) & LAW_NO_SPRING
+        carry = not self._law_bits & LAW_NO_SPRING
         self._use_list(self.search.build(self._s, self.clist, carry=carry))
         self.epair = np.zeros(self.clist.n_pairs)
         if self.clist.builds % ORDER_CHECK_BUILDS == 0 and self._scattered(at_refresh=False):
@@ -297,8 +291,17 @@ class Simulation:
     def set_contact(self, contact: ContactConfig) -> None:
         """Use the contact law of ``contact`` from the next step on (e.g. a bed settled with
         extra friction gets the material's own friction back)."""
+        self._use_contact(contact)
+
+    def _use_contact(self, contact: ContactConfig) -> None:
+        """The contact law, its parameter table and what holds for all the table's rows
+        (`contact.law_flags`; ``law``: their `contact.law_tag`, which selects the kernels'
+        compiled variant). Made once per law rather than per step: an edit of
+        ``table.params`` must not change what the flags say."""
         self.contact = contact
         self.table = ContactTable(contact)
+        self._law_bits = law_flags(self.table.rows)
+        self.law = law_tag(self._law_bits)
 
     # -- stepping -----------------------------------------------------------------------
     def run(self, nsteps: int, writers: Sequence = (), stops: Sequence = ()) -> str | None:
