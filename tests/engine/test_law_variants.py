@@ -92,12 +92,12 @@ def test_compiled_variant_pass_matches_the_general_pass():
         out = []
         for law in (law_of(sim.law), 0):
             spring, fpair = c.spring.copy(), c.fpair.copy()
-            epair, rload = sim.epair.copy(), sim.rload.copy()
+            epair, loads = sim.epair.copy(), sim.loads.copy()
             kernels.pair_forces(st.pos, st.vel, st.omega, st.radius, sim.inv_mass, sim.pi, c.j,
                                 sim.prow, spring, fpair, epair, sim.table.rows, st.width,
-                                sim.dt, True, st.theta, *sim._shape_args, sim.rpos, rload,
-                                law_tag(law))
-            out.append((spring, fpair, epair, rload))
+                                sim.dt, True, st.theta, *sim._shape_args, sim.rpos, loads,
+                                law_tag(law), sim.opos, True, sim.sslots, sim.m_eff)
+            out.append((spring, fpair, epair, loads))
         assert np.count_nonzero(out[0][1][:, 2]) > n  # many contacts
         for a, b in zip(*out):
             assert np.allclose(a, b, rtol=REL, atol=REL * np.abs(b).max())

@@ -2,11 +2,12 @@
 
 One time step of velocity Verlet is three passes:
 1. `kick_drift`: v += a dt/2, x += v dt (and the rebuild test);
-2. `pair_forces`: the force of every pair slot into `fpair` (fx, fy on i, fn, ft, and the
-   lever-arm torque shift), springs updated in place, and the load on its second member j
-   into `rload`, where j's loads lie next to each other;
-3. `sum_kick`: each body sums its own slots and its reverse loads in a fixed order, then
-   v += a dt/2. No atomics, so results do not depend on thread scheduling.
+2. `pair_forces`: the load of every pair slot on each of its two members into `loads`,
+   where each body's loads lie in one run (those of its own slots, then those where it is
+   the second member), springs updated in place, and on the steps where they are read the
+   slot's forces into `fpair` (fx, fy on i, fn, ft, and the lever-arm torque shift);
+3. `sum_kick`: each body sums its run in order, then v += a dt/2. No atomics, so results
+   do not depend on thread scheduling.
 
 The contact law is compiled for the parameter table at hand: `contact.law_flags` says what
 holds for all its rows (a linear spring, no tangential spring), and the kernels take it as
@@ -91,51 +92,68 @@ SHAPED = 16
 
 
 @nb.njit(parallel=True, cache=True)
-def slot_tables(kind, shape_of, start, pj, rstart, rev):
+def slot_tables(kind, shape_of, start, pj, rstart, rev, inv_mass):
     """What the force pass reads per pair slot, made once per contact list: the row of the
     flat parameter table (3 k_i + k_j, plus `SHAPED` when a member is a shaped body: one
     sequential read instead of two kinds and two shape ids of scattered bodies), the first
-    member i, and the slot's place among its second member's reverse loads."""
+    member i, where the slot's loads on i and on its second member j go in `pair_forces`'
+    ``loads`` (``opos``, ``rpos``), the slots with a shaped member (`pair_forces` does them
+    in a loop of their own), the bodies with such a slot of their own (`_body_sum`) and the
+    pair's reduced mass (a fixed body counts as infinite mass), which saves the force pass
+    two scattered reads and a division per slot.
+
+    Body i's run of loads starts at start[i] + rstart[i] (all runs before it hold one load
+    per slot of their own and one per reverse slot): first its own slots in slot order,
+    then its reverse slots in slot order, so a slot p of i goes to p + rstart[i] and the
+    q-th reverse slot of the list (`ContactList.rev`) to start[j + 1] + q."""
     n = start.shape[0] - 1
     prow = np.empty(pj.shape[0], np.int32)
     pi = np.empty(pj.shape[0], np.int32)
+    opos = np.empty(pj.shape[0], np.int64)
     rpos = np.empty(pj.shape[0], np.int64)
+    m_eff = np.empty(pj.shape[0])
+    shaped_own = np.zeros(n, np.bool_)
     for i in nb.prange(n):
         for p in range(start[i], start[i + 1]):
             j = pj[p]
+            m_eff[p] = 1.0 / (inv_mass[i] + inv_mass[j])
             r = 3 * np.int32(kind[i]) + np.int32(kind[j])
             if shape_of[i] >= 0 or shape_of[j] >= 0:
                 r += SHAPED
+                shaped_own[i] = True
             prow[p] = r
             pi[p] = i
+            opos[p] = p + rstart[i]
         for q in range(rstart[i], rstart[i + 1]):
-            rpos[rev[q]] = q
-    return prow, pi, rpos
+            rpos[rev[q]] = start[i + 1] + q
+    return prow, pi, opos, rpos, np.flatnonzero(prow >= SHAPED), m_eff, shaped_own
 
 
 @nb.njit(parallel=True, cache=True, fastmath={"contract"})
 def pair_forces(pos, vel, omega, radius, inv_mass, pi, pj, prow, spring, fpair, epair, rows,
                 width, dt, want_energy, theta, shape_of, vstart, verts, normals, rounding,
-                rpos, rload, tag):
-    """The force of every pair slot p = (pi[p], pj[p]) into ``fpair[p]``, springs updated
-    in place, and what the slot gives its second member into ``rload[rpos[p]]`` (`_body_sum`).
-    One flat loop over the slots: rows of a few slots each cost a mispredicted loop exit per
-    body. ``tag``: the `contact.law_tag` of ``rows``' `contact.law_flags`."""
+                rpos, loads, tag, opos, want_f, shaped_slots, m_eff):
+    """The load of every pair slot p = (pi[p], pj[p]) on its first member into
+    ``loads[opos[p]]`` and on its second into ``loads[rpos[p]]`` (fx, fy, ft, torque shift:
+    what `_body_sum` reads, one run per body: `slot_tables`), springs updated in place, and
+    with ``want_f`` (or a shaped member) the pair's forces into ``fpair[p]``
+    (`ContactList.fpair`: what `Simulation.contacts` reads; not needed on the steps in
+    between). One flat loop over the slots: rows of a few
+    slots each cost a mispredicted loop exit per body (a pass over the bodies doing their
+    rows and then their sums in one go measured 1.1x slower). The slots with a shaped member
+    (``shaped_slots``) have a loop of their own: a call in the disk loop made it keep its
+    array bounds on the stack. Indices are made unsigned before use, which spares numba's
+    negative-index wraparound on every array read. ``m_eff``: each disk slot's reduced mass
+    (`slot_tables`). ``tag``: the `contact.law_tag` of ``rows``' `contact.law_flags`."""
     for p in nb.prange(pj.shape[0]):
         law = law_of(tag)  # inside the loop, where the outlined parallel body sees a constant
-        i = pi[p]
-        j = pj[p]
-        row = prow[p]
+        row = np.uint32(prow[p])
         if row >= SHAPED:
-            # the call also keeps the loop from being vectorised: the vector form, all
-            # gathers, measured 1.4x slower on the development machine
-            _shaped_slot(i, j, p, row - SHAPED, pos, vel, omega, radius, theta, inv_mass,
-                         spring, fpair, epair, rows, width, dt, want_energy, shape_of,
-                         vstart, verts, normals, rounding, rpos, rload, law)
             continue
+        i = np.uint32(pi[p])
+        j = np.uint32(pj[p])
         dx = min_image(pos[i, 0] - pos[j, 0], width)
         dy = pos[i, 1] - pos[j, 1]
-        m_eff = 1.0 / (inv_mass[i] + inv_mass[j])
         if law & LAW_NO_SPRING:
             sx0 = 0.0  # the law reads no spring (and sets it to 0, as the general law does)
             sy0 = 0.0
@@ -144,28 +162,46 @@ def pair_forces(pos, vel, omega, radius, inv_mass, pi, pj, prow, spring, fpair, 
             sy0 = spring[p, 1]
         hit, fx, fy, fn, ft, sx, sy, en, shift = contact_force(
             dx, dy, radius[i], radius[j], vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1],
-            omega[i], omega[j], m_eff, sx0, sy0, dt, rows, row, law)
-        fpair[p, 0] = fx
-        fpair[p, 1] = fy
-        fpair[p, 2] = fn
-        fpair[p, 3] = ft
-        fpair[p, 4] = shift
-        spring[p, 0] = sx
-        spring[p, 1] = sy
+            omega[i], omega[j], m_eff[p], sx0, sy0, dt, rows, row, law)
+        if want_f:
+            fpair[p, 0] = fx
+            fpair[p, 1] = fy
+            fpair[p, 2] = fn
+            fpair[p, 3] = ft
+            fpair[p, 4] = shift
+        o = np.uint64(opos[p])
+        loads[o, 0] = fx
+        loads[o, 1] = fy
+        loads[o, 2] = ft
+        loads[o, 3] = shift
+        if not law & LAW_NO_SPRING:  # else the springs stay 0 (`Simulation.set_contact`)
+            spring[p, 0] = sx
+            spring[p, 1] = sy
         if want_energy:
             epair[p] = en
-        q = rpos[p]
-        rload[q, 0] = -fx
-        rload[q, 1] = -fy
-        rload[q, 2] = ft
-        rload[q, 3] = shift
+        q = np.uint64(rpos[p])
+        loads[q, 0] = -fx
+        loads[q, 1] = -fy
+        loads[q, 2] = ft
+        loads[q, 3] = shift
+    if shaped_slots.shape[0] > 0:
+        for k in nb.prange(shaped_slots.shape[0]):
+            law = law_of(tag)
+            p = shaped_slots[k]
+            # the call also keeps the loop from being vectorised: the vector form, all
+            # gathers, measured 1.4x slower on the development machine
+            _shaped_slot(pi[p], pj[p], p, prow[p] - SHAPED, pos, vel, omega, radius, theta,
+                         inv_mass, spring, fpair, epair, rows, width, dt, want_energy,
+                         shape_of, vstart, verts, normals, rounding, rpos, loads, law, opos)
 
 
 @nb.njit(cache=True, fastmath={"contract"})
 def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring, fpair, epair,
                  rows, width, dt, want_energy, shape_of, vstart, verts, normals, rounding, rpos,
-                 rload, law):
-    """Pair slot p = (i, j) with a shaped member; pairs of two shaped bodies do not interact."""
+                 loads, law, opos):
+    """Pair slot p = (i, j) with a shaped member; pairs of two shaped bodies do not interact.
+    Its load on i carries the force only: `_body_sum` adds the explicit torque on i from
+    ``fpair`` after the rest."""
     m_eff = 1.0 / (inv_mass[i] + inv_mass[j])
     hit = False
     g_first = shape_of[i] < 0
@@ -183,11 +219,13 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring,
         fx = fy = fn = ft = sx = sy = en = tg = tb = 0.0
         feat = -1
     q = rpos[p]
+    o = opos[p]
     if not hit:
         for c in range(8):
             fpair[p, c] = 0.0
         for c in range(4):
-            rload[q, c] = 0.0
+            loads[q, c] = 0.0
+            loads[o, c] = 0.0
         spring[p, 0] = 0.0
         spring[p, 1] = 0.0
         if want_energy:
@@ -202,10 +240,14 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring,
     fpair[p, 5] = tg if g_first else tb
     fpair[p, 6] = tb if g_first else tg
     fpair[p, 7] = feat + 1.0
-    rload[q, 0] = -fpair[p, 0]
-    rload[q, 1] = -fpair[p, 1]
-    rload[q, 2] = 0.0  # the torque on j is explicit
-    rload[q, 3] = fpair[p, 6]
+    loads[o, 0] = fpair[p, 0]
+    loads[o, 1] = fpair[p, 1]
+    loads[o, 2] = 0.0
+    loads[o, 3] = 0.0
+    loads[q, 0] = -fpair[p, 0]
+    loads[q, 1] = -fpair[p, 1]
+    loads[q, 2] = 0.0  # the torque on j is explicit
+    loads[q, 3] = fpair[p, 6]
     spring[p, 0] = sx
     spring[p, 1] = sy
     if want_energy:
@@ -213,45 +255,39 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring,
 
 
 @nb.njit(inline="always", cache=True)
-def _body_sum(i, radius, start, rstart, fpair, rload):
-    """Contact force (fx, fy) and torque on body i: its own slots, then its reverse loads
-    (`pair_forces`), each in slot order (a fixed order: no atomics, the same bits for any
-    thread count). The reverse loads lie in one run per body, so this reads no scattered
-    slots."""
+def _body_sum(i, radius, start, rstart, loads, prow, shaped_own, fpair):
+    """Contact force (fx, fy) and torque on body i: its run of ``loads`` (`slot_tables`:
+    its own slots, then the slots where it is the second member), in order: a fixed order
+    (no atomics, the same bits for any thread count) in one loop. A body with an own slot
+    with a shaped member (``shaped_own``) adds those slots' explicit torques last."""
     fx = 0.0
     fy = 0.0
     tq = 0.0
     shift = 0.0
-    tqx = 0.0  # explicit torques on i of its own slots with a shaped body
-    shaped = False
-    for p in range(start[i], start[i + 1]):
-        fx += fpair[p, 0]
-        fy += fpair[p, 1]
-        if fpair[p, 7] != 0.0:
-            tqx += fpair[p, 5]
-            shaped = True
-        else:
-            tq += fpair[p, 3]
-            shift += fpair[p, 4]
-    for q in range(rstart[i], rstart[i + 1]):
-        fx += rload[q, 0]
-        fy += rload[q, 1]
-        tq += rload[q, 2]
-        shift += rload[q, 3]
+    for k in range(np.uint64(start[i] + rstart[i]), np.uint64(start[i + 1] + rstart[i + 1])):
+        fx += loads[k, 0]
+        fy += loads[k, 1]
+        tq += loads[k, 2]
+        shift += loads[k, 3]
     # torque -(r_i - x/2) ft summed as -r_i sum(ft) + sum(x ft / 2); the shift is 0 with
     # the radius lever arm (a reverse load of a shaped pair brings its torque as a shift)
     tq = tq * -radius[i] + shift
-    if shaped:
+    if shaped_own[i]:
+        tqx = 0.0
+        for p in range(start[i], start[i + 1]):
+            if prow[p] >= SHAPED and fpair[p, 7] != 0.0:
+                tqx += fpair[p, 5]
         tq += tqx
     return fx, fy, tq
 
 
 @nb.njit(inline="always", cache=True)
-def _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rload,
-                   fpair, force, torque, gravity, drag, half_dt, fix_x, fix_rot):
+def _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads,
+                   prow, shaped_own, fpair, force, torque, gravity, drag, half_dt, fix_x,
+                   fix_rot):
     """Body i's force and torque into ``force`` / ``torque``, then its second half kick;
     False for a wall particle (fixed: no kick)."""
-    fx, fy, tq = _body_sum(i, radius, start, rstart, fpair, rload)
+    fx, fy, tq = _body_sum(i, radius, start, rstart, loads, prow, shaped_own, fpair)
     force[i, 0] = fx
     force[i, 1] = fy
     torque[i] = tq
@@ -312,12 +348,13 @@ def _kick_drift_body(i, pos, vel, omega, theta, inv_mass, inv_inertia, force, to
 
 
 @nb.njit(parallel=True, cache=True)
-def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rload, fpair,
-             force, torque, gravity, drag, half_dt, fix_x, fix_rot):
+def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads, prow,
+             shaped_own, fpair, force, torque, gravity, drag, half_dt, fix_x, fix_rot):
     n = vel.shape[0]
     for i in nb.prange(n):
-        _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rload,
-                       fpair, force, torque, gravity, drag, half_dt, fix_x, fix_rot)
+        _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads,
+                       prow, shaped_own, fpair, force, torque, gravity, drag, half_dt, fix_x,
+                       fix_rot)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -440,9 +477,9 @@ def region_forces(b, start, rstart, rev, fpair, feature_region, n_regions):
 
 @nb.njit(parallel=True, cache=True)
 def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, kind, start,
-                   rstart, rload, fpair, force, torque, gravity, drag, dt, width, fix_x, fix_rot,
-                   pos_at_build, is_big, thr2, thr2_big, shape_of, theta_at_build, terms,
-                   want_terms, rec, stash):
+                   rstart, loads, prow, shaped_own, fpair, force, torque, gravity, drag, dt, width,
+                   fix_x, fix_rot, pos_at_build, is_big, thr2, thr2_big, shape_of,
+                   theta_at_build, terms, want_terms, rec, stash):
     """`sum_kick` of one step and `kick_drift` of the next in one pass over the bodies (one
     parallel region and one sweep of the arrays instead of two), the same operations in the
     same order. With ``want_terms``, each body's kinetic (translation, rotation) and
@@ -452,16 +489,17 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
     half_dt = 0.5 * dt
     moved = 0
     for i in nb.prange(n):
-        if not _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start,
-                              rstart, rload, fpair, force, torque, gravity, drag, half_dt, fix_x,
-                              fix_rot):
+        u = np.uint64(i)  # an unsigned index: no negative-index wraparound (`pair_forces`)
+        if not _sum_kick_body(u, vel, omega, radius, inv_mass, inv_inertia, kind, start,
+                              rstart, loads, prow, shaped_own, fpair, force, torque, gravity, drag,
+                              half_dt, fix_x, fix_rot):
             continue
         if want_terms:
-            _energy_terms(i, pos, vel, omega, mass, inv_inertia, gravity, terms)
+            _energy_terms(u, pos, vel, omega, mass, inv_inertia, gravity, terms)
         if i == rec:
-            _stash_body(i, pos, vel, omega, theta, stash)
+            _stash_body(u, pos, vel, omega, theta, stash)
         # the next step's half kick and drift
-        moved += _kick_drift_body(i, pos, vel, omega, theta, inv_mass, inv_inertia, force,
+        moved += _kick_drift_body(u, pos, vel, omega, theta, inv_mass, inv_inertia, force,
                                   torque, gravity, drag, dt, width, pos_at_build, is_big, thr2,
                                   thr2_big, shape_of, radius, theta_at_build, fix_x, fix_rot)
     return moved
@@ -513,9 +551,9 @@ ROW_COLUMNS = 14  # then fx, fy of each surface region of a shaped body
 def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, width,
             pos, vel, omega, theta, radius, mass, inv_mass, inv_inertia, kind, force, torque,
             fix_x, fix_rot, is_big, thr2, thr2_big, shape_of, vstart, verts, normals, rounding,
-            start, pi, pj, prow, spring, fpair, epair, rstart, rev, rpos, rload,
+            start, pi, pj, prow, spring, fpair, epair, rstart, rev, rpos, loads,
             pos_at_build, theta_at_build, rows, tag, rec, rec_every, feature_region, n_regions,
-            out, energy_last):
+            out, energy_last, opos, shaped_slots, m_eff, shaped_own):
     """Up to ``nmax`` velocity-Verlet steps in one call (no return to Python per step).
 
     Returns (steps completed, rebuild): with rebuild True, one more step has drifted and
@@ -523,8 +561,9 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
     >= 0, row k of ``out`` gets body rec's state and forces after step steps0 + k + 1
     (`ROW_*` columns), and on its recorded steps (multiples of ``rec_every``) the energies
     and region forces; the elastic energies ``epair`` are computed on those steps and, with
-    ``energy_last``, on the last one. The passes are the ones a step of `Simulation` makes
-    one by one, in the same order, so the result is the same to the bit."""
+    ``energy_last``, on the last one; the pair forces ``fpair`` on the last one. The passes
+    are the ones a step of `Simulation` makes one by one, in the same order, so the result
+    is the same to the bit."""
     half_dt = 0.5 * dt
     n = pos.shape[0]
     terms = np.zeros((n, 3))
@@ -550,16 +589,17 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
         want_e = recorded or (energy_last and done == nmax)
         pair_forces(pos, vel, omega, radius, inv_mass, pi, pj, prow, spring, fpair, epair,
                     rows, width, dt, want_e, theta, shape_of, vstart, verts, normals, rounding,
-                    rpos, rload, tag)
+                    rpos, loads, tag, opos, done == nmax, shaped_slots, m_eff)
         if done < nmax:  # a next step in this call: its kick and drift in the same pass
             drifted = sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass,
-                                     inv_inertia, kind, start, rstart, rload, fpair, force,
-                                     torque, gravity, drag, dt, width, fix_x, fix_rot,
+                                     inv_inertia, kind, start, rstart, loads, prow, shaped_own,
+                                     fpair, force, torque, gravity, drag, dt, width, fix_x,
+                                     fix_rot,
                                      pos_at_build, is_big, thr2, thr2_big, shape_of,
                                      theta_at_build, terms, recorded, rec, stash)
         else:
-            sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, rload, fpair,
-                     force, torque, gravity, drag, half_dt, fix_x, fix_rot)
+            sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads, prow,
+                     shaped_own, fpair, force, torque, gravity, drag, half_dt, fix_x, fix_rot)
             if rec >= 0:
                 _stash_body(rec, pos, vel, omega, theta, stash)
         if rec >= 0:

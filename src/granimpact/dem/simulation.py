@@ -41,6 +41,8 @@ ORDER_CHECK_BUILDS = 20
 REORDER_MODES = ("auto", "on", "off")
 #: the per-body fields of `State` that a step changes
 _DYNAMIC = ("pos", "vel", "omega", "theta", "force", "torque")
+#: what `Simulation._use_list` makes for each contact list (`kernels.slot_tables`)
+_SLOT_TABLES = ("prow", "pi", "opos", "rpos", "sslots", "m_eff", "shaped_own", "loads")
 
 
 def set_threads(threads: int | None) -> int:
@@ -243,12 +245,13 @@ class Simulation:
         return _ordered_pairs(i, j, history["spring"], self._s.shape_id)
 
     def _use_list(self, clist) -> None:
-        """Make ``clist`` the contact list, with its per-slot tables and reverse loads."""
+        """Make ``clist`` the contact list, with its per-slot tables and load runs."""
         s = self._s
         self.clist = clist
-        self.prow, self.pi, self.rpos = kernels.slot_tables(s.kind, s.shape_id, clist.start,
-                                                            clist.j, clist.rstart, clist.rev)
-        self.rload = np.zeros((clist.n_pairs, 4))
+        (self.prow, self.pi, self.opos, self.rpos, self.sslots, self.m_eff,
+         self.shaped_own) = kernels.slot_tables(s.kind, s.shape_id, clist.start, clist.j,
+                                                clist.rstart, clist.rev, self.inv_mass)
+        self.loads = np.zeros((2 * clist.n_pairs, 4))
 
     def _rebuild(self) -> None:
         # a law without tangential springs keeps every spring at zero: nothing to carry over
@@ -263,11 +266,11 @@ class Simulation:
         kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.inv_mass, self.pi, c.j,
                             self.prow, c.spring, c.fpair, self.epair, self.table.rows,
                             s.width, self.dt if spring_dt is None else spring_dt,
-                            want_energy, s.theta, *self._shape_args, self.rpos, self.rload,
-                            self.law)
+                            want_energy, s.theta, *self._shape_args, self.rpos, self.loads,
+                            self.law, self.opos, True, self.sslots, self.m_eff)
         kernels.sum_kick(s.vel, s.omega, s.radius, self.inv_mass, self.inv_inertia, s.kind,
-                         c.start, c.rstart, self.rload, c.fpair, s.force, s.torque,
-                         self.gravity, self.drag, half_dt, self.fix_x, self.fix_rot)
+                         c.start, c.rstart, self.loads, self.prow, self.shaped_own, c.fpair,
+                         s.force, s.torque, self.gravity, self.drag, half_dt, self.fix_x, self.fix_rot)
 
     def _needs_rebuild(self, moved: int) -> bool:
         # the displacement test holds with a fixed period too: a body beyond its limit could
@@ -302,6 +305,8 @@ class Simulation:
         self.table = ContactTable(contact)
         self._law_bits = law_flags(self.table.rows)
         self.law = law_tag(self._law_bits)
+        if self._law_bits & LAW_NO_SPRING and getattr(self, "clist", None) is not None:
+            self.clist.spring[...] = 0.0  # such a law neither reads nor writes them
 
     # -- stepping -----------------------------------------------------------------------
     def run(self, nsteps: int, writers: Sequence = (), stops: Sequence = ()) -> str | None:
@@ -446,9 +451,10 @@ class Simulation:
                 self.inv_mass, self.inv_inertia, s.kind, s.force, s.torque, self.fix_x,
                 self.fix_rot, self.is_big, thr2, thr2_big, sid, vstart, verts, normals,
                 rounding, c.start, self.pi, c.j, self.prow, c.spring, c.fpair,
-                self.epair, c.rstart, c.rev, self.rpos, self.rload, c.pos_at_build,
+                self.epair, c.rstart, c.rev, self.rpos, self.loads, c.pos_at_build,
                 c.theta_at_build, self.table.rows, self.law, self._mem(plan.index), plan.every,
-                plan.feature_region, plan.n_regions, out[k:], energy_last)
+                plan.feature_region, plan.n_regions, out[k:], energy_last, self.opos,
+                self.sslots, self.m_eff, self.shaped_own)
             self.steps = base + done
             k += done
             pending = False
@@ -463,7 +469,7 @@ class Simulation:
         """What a segment changes, to go back to its start (`_back_to`)."""
         s = self._s
         return {"steps": self.steps, "time": s.time, "clist": self.clist,
-                "tables": (self.prow, self.pi, self.rpos, self.rload),
+                "tables": {k: getattr(self, k) for k in _SLOT_TABLES},
                 "spring": self.clist.spring.copy(), "epair": self.epair.copy(),
                 **{k: getattr(s, k).copy() for k in _DYNAMIC}}
 
@@ -475,7 +481,8 @@ class Simulation:
         s.time = mark["time"]
         self.steps = mark["steps"]
         self.clist = mark["clist"]
-        self.prow, self.pi, self.rpos, self.rload = mark["tables"]
+        for k, v in mark["tables"].items():
+            setattr(self, k, v)
         self.clist.spring[...] = mark["spring"]
         self.epair = mark["epair"]
         self._advance(step - self.steps, plan, None, False)
