@@ -1,9 +1,10 @@
 """The cell-list neighbour search against an all-pairs search.
 
 Independent reference: every pair i < j whose centres are closer than r_i + r_j + skin
-(skin_big for a pair with a large body), minimum image in x, wall-wall pairs left out. The
-cell list must find exactly these pairs, each row sorted by partner, and the reverse index
-must list every slot of a body's second member in slot order.
+(skin_big for a pair with a large body or a grain searched as one, 2 skin_big - skin for a
+pair of two such bodies: each may move skin_big - skin/2), minimum image in x, wall-wall
+pairs left out. The cell list must find exactly these pairs, each row sorted by partner, and
+the reverse index must list every slot of a body's second member in slot order.
 """
 
 from __future__ import annotations
@@ -28,13 +29,16 @@ def random_system(n=600, width=12.3, seed=0):
     return s
 
 
-def brute_force(s, skin, skin_big, big_radius):
+def brute_force(s, skin, skin_big, big_radius, fast=None):
     n = s.n
     big = s.radius > big_radius
+    if fast is not None:
+        big = big | fast
     dx = s.pos[:, None, 0] - s.pos[None, :, 0]
     dx -= s.width * np.round(dx / s.width)
     dy = s.pos[:, None, 1] - s.pos[None, :, 1]
     sk = np.where(big[:, None] | big[None, :], skin_big, skin)
+    sk = np.where(big[:, None] & big[None, :], 2 * skin_big - skin, sk)
     cut = s.radius[:, None] + s.radius[None, :] + sk
     near = dx**2 + dy**2 < cut**2
     wall = s.kind == 1
@@ -65,6 +69,32 @@ def test_cell_list_finds_exactly_the_pairs_within_the_cut(seed, skin, width, n):
         assert np.all(c.j[slots] == b)
         assert len(slots) == np.count_nonzero(c.j == b)
         assert np.all(first[slots] < b)
+
+
+# widths as above; the fast grains include some far above the grid, some at the periodic
+# edge, some next to each other and some next to the large body
+@pytest.mark.parametrize("seed,width,n", [(0, 12.3, 600), (3, 4.6, 250), (4, 3.2, 180)])
+def test_fast_grains_are_searched_with_the_large_skin(seed, width, n):
+    s = random_system(n=n, width=width, seed=seed)
+    rng = np.random.default_rng(seed + 10)
+    fast = np.zeros(s.n, bool)
+    pick = rng.choice(np.arange(24, s.n - 1), 14, replace=False)
+    fast[pick] = True
+    s.pos[pick[:3], 1] = [40.0, 41.0, 33.0]  # off the grid (above every cell)
+    s.pos[pick[3], 0], s.pos[pick[4], 0] = 0.05, width - 0.05  # across the periodic edge
+    s.pos[pick[4], 1] = s.pos[pick[3], 1]
+    s.pos[pick[5]] = s.pos[pick[6]] + [0.9, 0.3]  # two fast grains close together
+    s.pos[pick[7]] = s.pos[-1] + [0.0, -3.2]  # next to the large body
+    search = NeighborSearch(skin=0.3, skin_big=1.0, big_radius=1.5)
+    c = search.build(s, fast=fast)
+    rows = [c.j[c.start[i]:c.start[i + 1]] for i in range(s.n)]
+    assert all(np.all(np.diff(r) > 0) for r in rows)
+    found = {(i, int(j)) for i, r in enumerate(rows) for j in r}
+    expected = brute_force(s, search.skin, search.skin_big, search.big_radius, fast)
+    assert any(fast[i] and fast[j] for i, j in expected)
+    assert any(fast[i] != fast[j] and s.n - 1 in (i, j) for i, j in expected)
+    assert found == expected
+    assert np.array_equal(c.big, fast | (s.radius > 1.5))
 
 
 @pytest.mark.parametrize("threads", [1, 2])

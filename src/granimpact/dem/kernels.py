@@ -376,7 +376,7 @@ def kick_drift(pos, vel, omega, theta, inv_mass, inv_inertia, kind, force, torqu
     return moved
 
 
-#: bodies or pair slots per block of the energy sums: the blocks are summed in parallel, each
+#: bodies per block of the energy sums: the blocks are summed in parallel, each
 #: in order, then the block sums in order, so the bits do not depend on the thread count
 ENERGY_BLOCK = 1024
 
@@ -391,13 +391,13 @@ def _energy_terms(i, pos, vel, omega, mass, inv_inertia, gravity, terms):
 
 
 @nb.njit(parallel=True, cache=True)
-def energies(pos, vel, omega, mass, inv_inertia, kind, gravity, epair):
+def energies(pos, vel, omega, mass, inv_inertia, kind, gravity, epair, start):
     """(kinetic, gravitational potential, elastic) energy of the mobile bodies and contacts."""
     terms = np.zeros((pos.shape[0], 3))
     for i in nb.prange(pos.shape[0]):
         if kind[i] != WALL:
             _energy_terms(i, pos, vel, omega, mass, inv_inertia, gravity, terms)
-    return energy_sums(terms, kind, inv_inertia, epair)
+    return energy_sums(terms, kind, inv_inertia, epair, start)
 
 
 @nb.njit(cache=True)
@@ -506,35 +506,35 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
 
 
 @nb.njit(parallel=True, cache=True)
-def energy_sums(terms, kind, inv_inertia, epair):
+def energy_sums(terms, kind, inv_inertia, epair, start):
     """The energies from the per-body terms (`_energy_terms`) and the pair energies, summed
-    in blocks of `ENERGY_BLOCK` (see there)."""
-    nbody = (terms.shape[0] + ENERGY_BLOCK - 1) // ENERGY_BLOCK
-    nslot = (epair.shape[0] + ENERGY_BLOCK - 1) // ENERGY_BLOCK
-    part = np.zeros((nbody + nslot, 3))
-    for b in nb.prange(nbody + nslot):
-        if b < nbody:
-            ek = 0.0
-            ep = 0.0
-            for i in range(b * ENERGY_BLOCK, min((b + 1) * ENERGY_BLOCK, terms.shape[0])):
-                if kind[i] == WALL:
-                    continue
-                ek += terms[i, 0]
-                if inv_inertia[i] > 0:
-                    ek += terms[i, 1]
-                ep += terms[i, 2]
-            part[b, 0] = ek
-            part[b, 1] = ep
-        else:
-            c = b - nbody
-            ee = 0.0
-            for p in range(c * ENERGY_BLOCK, min((c + 1) * ENERGY_BLOCK, epair.shape[0])):
-                ee += epair[p]
-            part[b, 2] = ee
+    in blocks of `ENERGY_BLOCK` bodies (see there), a pair's with its first member (row
+    ``start``): a pair slot that does not touch adds an exact 0, so the sums do not depend
+    on which such slots the contact list holds."""
+    nblock = (terms.shape[0] + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+    part = np.zeros((nblock, 3))
+    for b in nb.prange(nblock):
+        ek = 0.0
+        ep = 0.0
+        ee = 0.0
+        lo = b * ENERGY_BLOCK
+        hi = min((b + 1) * ENERGY_BLOCK, terms.shape[0])
+        for p in range(start[lo], start[hi]):  # the block's bodies' own slots, in order
+            ee += epair[p]
+        for i in range(lo, hi):
+            if kind[i] == WALL:
+                continue
+            ek += terms[i, 0]
+            if inv_inertia[i] > 0:
+                ek += terms[i, 1]
+            ep += terms[i, 2]
+        part[b, 0] = ek
+        part[b, 1] = ep
+        part[b, 2] = ee
     ek = 0.0
     ep = 0.0
     ee = 0.0
-    for b in range(nbody + nslot):
+    for b in range(nblock):
         ek += part[b, 0]
         ep += part[b, 1]
         ee += part[b, 2]
@@ -617,10 +617,10 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
             out[k, ROW_TORQUE] = torque[rec]
             if recorded:
                 if drifted >= 0:
-                    ek, ep, ee = energy_sums(terms, kind, inv_inertia, epair)
+                    ek, ep, ee = energy_sums(terms, kind, inv_inertia, epair, start)
                 else:
                     ek, ep, ee = energies(pos, vel, omega, mass, inv_inertia, kind, gravity,
-                                          epair)
+                                          epair, start)
                 out[k, ROW_EKIN] = ek
                 out[k, ROW_EPOT] = ep
                 out[k, ROW_EEL] = ee

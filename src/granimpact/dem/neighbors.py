@@ -159,30 +159,136 @@ def _stencil(seg, c, cx, cy, ncx, ncy, wide, cell_start):
     return cell_start[u], cell_start[u + 1]
 
 
-@nb.njit(cache=True)
-def _big_pairs(pos, radius, kind, width, is_big, bigs, skin_big, theta, shape_of, vstart,
-               verts, normals, rounding, core_radius):
-    """The pairs with a large body, brute force over all bodies: (i, j), i < j."""
+@nb.njit(inline="always", cache=True)
+def _big_pair(b, m, pos, radius, kind, width, is_big, fast, cut_one, cut_two, theta, shape_of,
+              vstart, verts, normals, rounding, core_radius):
+    """Whether large body b and body m make a pair of `_big_pairs` (found once: a pair of two
+    large bodies from the first, one with a fast grain from the grain: `_fast_pairs`)."""
+    if m == b or fast[m] or (is_big[m] and m < b) or (kind[b] == WALL and kind[m] == WALL):
+        return False
+    i = min(b, m)
+    j = max(b, m)
+    cut = cut_two if is_big[m] else cut_one
+    # the circle test here, the polygon test as a call: inlined, its code made the whole
+    # loop many times slower even when no body is shaped
+    return _within(pos, radius, i, j, width, cut) and (
+        (shape_of[i] < 0 and shape_of[j] < 0)
+        or _polygon_pair(i, j, pos, radius, width, cut, theta, shape_of, vstart, verts,
+                         normals, rounding, core_radius))
+
+
+@nb.njit(parallel=True, cache=True)
+def _big_pairs(pos, radius, kind, width, is_big, fast, bigs, skin_big, skin, theta, shape_of,
+               vstart, verts, normals, rounding, core_radius):
+    """The pairs with a large body, brute force over all bodies: (i, j), i < j. A large body
+    may move skin_big - skin/2 before a rebuild, so a pair of two of them needs the skin
+    2 skin_big - skin. Counted first, then written, each large body in parallel."""
     n = pos.shape[0]
-    pa = np.empty(bigs.shape[0] * n, np.int32)
-    pb = np.empty(bigs.shape[0] * n, np.int32)
-    k = 0
-    for b in bigs:
+    cut_two = 2.0 * skin_big - skin
+    count = np.zeros(bigs.shape[0] + 1, np.int64)
+    for k in nb.prange(bigs.shape[0]):
+        b = bigs[k]
+        c = 0
         for m in range(n):
-            if m == b or (is_big[m] and m < b) or (kind[b] == WALL and kind[m] == WALL):
-                continue  # a pair of two large bodies is found once, from the first
-            i = min(b, m)
-            j = max(b, m)
-            # the circle test here, the polygon test as a call: inlined, its code made
-            # the whole loop many times slower even when no body is shaped
-            if _within(pos, radius, i, j, width, skin_big) and (
-                    (shape_of[i] < 0 and shape_of[j] < 0)
-                    or _polygon_pair(i, j, pos, radius, width, skin_big, theta, shape_of,
-                                     vstart, verts, normals, rounding, core_radius)):
-                pa[k] = i
-                pb[k] = j
-                k += 1
-    return pa[:k], pb[:k]
+            if _big_pair(b, m, pos, radius, kind, width, is_big, fast, skin_big, cut_two,
+                         theta, shape_of, vstart, verts, normals, rounding, core_radius):
+                c += 1
+        count[k + 1] = c
+    for k in range(bigs.shape[0]):
+        count[k + 1] += count[k]
+    pa = np.empty(count[-1], np.int32)
+    pb = np.empty(count[-1], np.int32)
+    for k in nb.prange(bigs.shape[0]):
+        b = bigs[k]
+        o = count[k]
+        for m in range(n):
+            if _big_pair(b, m, pos, radius, kind, width, is_big, fast, skin_big, cut_two,
+                         theta, shape_of, vstart, verts, normals, rounding, core_radius):
+                pa[o] = min(b, m)
+                pb[o] = max(b, m)
+                o += 1
+    return pa, pb
+
+
+@nb.njit(inline="always", cache=True)
+def _fast_scan(k, fast_idx, bigs, pos, radius, width, cell_start, items, ncx, ncy, cs, ymin,
+               rmax, skin_big, cut_two, theta, shape_of, vstart, verts, normals, rounding,
+               core_radius, write, pa, pb, o):
+    """The pairs of fast grain fast_idx[k] (`_fast_pairs`), written to (pa, pb)[o:] with
+    ``write``; returns how many."""
+    f = fast_idx[k]
+    c0 = o
+    # the small bodies: the cells within reach (the cell nearest to a grain off the grid
+    # covers at least the part of its reach that lies on the grid)
+    reach = radius[f] + rmax + skin_big
+    wx = width / ncx
+    rx = int(reach // wx) + 1
+    ry = int(reach // cs) + 1
+    cx = min(max(int(pos[f, 0] / wx), 0), ncx - 1)
+    cy = min(max(int((pos[f, 1] - ymin) / cs), 0), ncy - 1)
+    if 2 * rx + 1 >= ncx:
+        x0 = 0
+        nx = ncx
+    else:
+        x0 = cx - rx
+        nx = 2 * rx + 1
+    for yy in range(max(cy - ry, 0), min(cy + ry, ncy - 1) + 1):
+        for t in range(nx):
+            xx = (x0 + t) % ncx
+            c = yy * ncx + xx
+            for q in range(cell_start[c], cell_start[c + 1]):
+                m = items[q]
+                i = min(f, m)
+                j = max(f, m)
+                if _within(pos, radius, i, j, width, skin_big) and (
+                        shape_of[m] < 0
+                        or _polygon_pair(i, j, pos, radius, width, skin_big, theta, shape_of,
+                                         vstart, verts, normals, rounding, core_radius)):
+                    if write:
+                        pa[o] = i
+                        pb[o] = j
+                    o += 1
+    # the large bodies, and the later fast grains
+    for r in range(bigs.shape[0] + fast_idx.shape[0] - k - 1):
+        m = bigs[r] if r < bigs.shape[0] else fast_idx[k + 1 + r - bigs.shape[0]]
+        i = min(f, m)
+        j = max(f, m)
+        if _within(pos, radius, i, j, width, cut_two) and (
+                shape_of[m] < 0
+                or _polygon_pair(i, j, pos, radius, width, cut_two, theta, shape_of, vstart,
+                                 verts, normals, rounding, core_radius)):
+            if write:
+                pa[o] = i
+                pb[o] = j
+            o += 1
+    return o - c0
+
+
+@nb.njit(parallel=True, cache=True)
+def _fast_pairs(pos, radius, width, fast_idx, bigs, cell_start, items, ncx, ncy, cs, ymin, rmax,
+                skin_big, skin, theta, shape_of, vstart, verts, normals, rounding, core_radius):
+    """The pairs of the fast grains (`NeighborSearch`): not in the cells, they take the skin
+    skin_big (2 skin_big - skin with a large body or another fast grain) and are found from
+    the cells within reach of each and from the few large bodies, not by brute force over
+    all bodies. Counted, then written, each grain in parallel: (i, j), i < j."""
+    cut_two = 2.0 * skin_big - skin
+    nf = fast_idx.shape[0]
+    none = np.empty(0, np.int32)
+    count = np.zeros(nf + 1, np.int64)
+    for k in nb.prange(nf):
+        count[k + 1] = _fast_scan(k, fast_idx, bigs, pos, radius, width, cell_start, items,
+                                  ncx, ncy, cs, ymin, rmax, skin_big, cut_two, theta, shape_of,
+                                  vstart, verts, normals, rounding, core_radius, False, none,
+                                  none, 0)
+    for k in range(nf):
+        count[k + 1] += count[k]
+    pa = np.empty(count[nf], np.int32)
+    pb = np.empty(count[nf], np.int32)
+    for k in nb.prange(nf):
+        _fast_scan(k, fast_idx, bigs, pos, radius, width, cell_start, items, ncx, ncy, cs, ymin,
+                   rmax, skin_big, cut_two, theta, shape_of, vstart, verts, normals, rounding,
+                   core_radius, True, pa, pb, count[k])
+    return pa, pb
 
 
 @nb.njit(parallel=True, cache=True)
@@ -356,11 +462,11 @@ def _reverse(start, pj, n):
 
 
 @nb.njit(cache=True)
-def _grid(pos, radius, big_radius, skin, width):
-    """The cell grid of the bodies no larger than ``big_radius``: (is_big, small bodies,
-    large bodies, cells along x, cells along y, cell size, lowest y). One pass instead of
-    the numpy masks, index lists and reductions it replaces, which cost a rebuild about as
-    much as the sort into cells."""
+def _grid(pos, radius, big_radius, skin, width, fast):
+    """The cell grid of the bodies no larger than ``big_radius`` and not ``fast``: (is_big,
+    small bodies, large bodies, cells along x, cells along y, cell size, lowest y). One pass
+    instead of the numpy masks, index lists and reductions it replaces, which cost a rebuild
+    about as much as the sort into cells."""
     n = pos.shape[0]
     is_big = np.empty(n, np.bool_)
     nsmall = 0
@@ -368,7 +474,7 @@ def _grid(pos, radius, big_radius, skin, width):
     ymin = np.inf
     ymax = -np.inf
     for i in range(n):
-        is_big[i] = radius[i] > big_radius
+        is_big[i] = radius[i] > big_radius or fast[i]
         if not is_big[i]:
             nsmall += 1
             rmax = max(rmax, radius[i])
@@ -424,27 +530,41 @@ def _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncell):
 
 
 class NeighborSearch:
-    """Rebuilds the contact list; bodies with radius > ``big_radius`` are searched brute force."""
+    """Rebuilds the contact list; bodies with radius > ``big_radius`` are searched brute force
+    (with the skin ``skin_big``), and so are the grains named ``fast`` at a build: a few fast
+    grains (ejecta) would otherwise set how often the whole list is rebuilt."""
 
     def __init__(self, skin: float = 0.3, skin_big: float = 1.0, big_radius: float = 2.0):
         self.skin = float(skin)
         self.skin_big = float(max(skin_big, skin))
         self.big_radius = float(big_radius)
 
-    def build(self, state, old: ContactList | None = None, carry: bool = True) -> ContactList:
+    def build(self, state, old: ContactList | None = None, carry: bool = True,
+              fast: np.ndarray | None = None) -> ContactList:
         """The contact list of ``state``, with the springs of ``old`` carried over by pair
         (``carry`` False: all springs start at zero, for a law without tangential springs,
-        whose springs are all zero anyway)."""
+        whose springs are all zero anyway). ``fast``: grains (bool per body) searched as
+        large bodies; the list's ``big`` says which bodies were."""
         pos, radius, kind, width = state.pos, state.radius, state.kind, state.width
         n = state.n
+        if fast is None:
+            fast = np.zeros(n, np.bool_)
         is_big, small_idx, bigs, ncx, ncy, cs, ymin = _grid(pos, radius, self.big_radius,
-                                                             self.skin, width)
+                                                             self.skin, width, fast)
         cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
         t = state.shape_table()
         cells = _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, self.skin)
-        big = _big_pairs(pos, radius, kind, width, is_big, bigs, self.skin_big, state.theta,
-                         state.shape_id, t.vstart, t.verts, t.normals, t.rounding,
-                         t.core_radius)
+        large = bigs[~fast[bigs]]
+        big = _big_pairs(pos, radius, kind, width, is_big, fast, large, self.skin_big,
+                         self.skin, state.theta, state.shape_id, t.vstart, t.verts, t.normals,
+                         t.rounding, t.core_radius)
+        if fast.any():
+            rmax = float(radius[small_idx].max()) if len(small_idx) else 0.0
+            quick = _fast_pairs(pos, radius, width, bigs[fast[bigs]], large, cell_start, items,
+                                ncx, ncy, cs, ymin, rmax, self.skin_big, self.skin,
+                                state.theta, state.shape_id, t.vstart, t.verts, t.normals,
+                                t.rounding, t.core_radius)
+            big = tuple(np.concatenate([a, b]) for a, b in zip(big, quick))
         start, pj = _build_rows(n, *cells, *big)
         follows = old is not None and len(old.start) <= n + 1
         if follows and carry:
@@ -455,4 +575,4 @@ class NeighborSearch:
         fpair = np.zeros((len(pj), 8))  # recomputed by the force pass before any use
         rstart, rev = _reverse(start, pj, n)
         return ContactList(start, pj, spring, fpair, rstart, rev, pos.copy(), builds,
-                           state.theta.copy())
+                           state.theta.copy(), is_big | (state.shape_id >= 0))

@@ -36,6 +36,14 @@ ORDER_SPAN_FRACTION = 0.05
 ORDER_SPAN_MIN = 100
 #: with ``reorder`` on, the order is measured again every this many neighbour builds
 ORDER_CHECK_BUILDS = 20
+#: at a rebuild, up to FAST_GRAINS of the fastest grains that would reach their limit
+#: (skin/2) within FAST_STEPS steps at their present speed are searched with the large skin
+#: (`NeighborSearch`): in an impact a few ejecta, not the bed, set how often the list is
+#: rebuilt. On the default bed at v0 = 0.7 (model 2, 100 tau_c, 5,004 steps): 218 rebuilds
+#: with none searched apart, 108 with 16, 77 with 64. The results do not change (a listed
+#: pair that does not touch adds an exact 0).
+FAST_GRAINS = 64
+FAST_STEPS = 100
 #: ``reorder``: "auto" re-sorts scattered bodies from ORDER_CHECK_BODIES on, "on" at any size,
 #: "off" keeps the order given (and warns when it is scattered)
 REORDER_MODES = ("auto", "on", "off")
@@ -143,7 +151,6 @@ class Simulation:
         s = self._s
         self.inv_mass = s.inv_mass
         self.inv_inertia = s.inv_inertia
-        self.is_big = (s.radius > self.search.big_radius) | (s.shape_id >= 0)
         t = s.shape_table()
         self._shape_args = (s.shape_id, t.vstart, t.verts, t.normals, t.rounding)
         self.region_of = t.region
@@ -253,10 +260,25 @@ class Simulation:
                                                 clist.rstart, clist.rev, self.inv_mass)
         self.loads = np.zeros((2 * clist.n_pairs, 4))
 
+    def _fast_grains(self) -> np.ndarray:
+        """The grains searched with the large skin at this build (`FAST_GRAINS`)."""
+        s = self._s
+        v2 = np.einsum("ij,ij->i", s.vel, s.vel)
+        v2[(s.kind != GRAIN) | (s.shape_id >= 0)] = 0.0
+        v_min = 0.5 * self.search.skin / (FAST_STEPS * self.dt)
+        fast = np.zeros(s.n, bool)
+        k = min(FAST_GRAINS, s.n)
+        if k == 0:
+            return fast
+        top = np.argpartition(v2, -k)[-k:]
+        fast[top[v2[top] > v_min * v_min]] = True
+        return fast
+
     def _rebuild(self) -> None:
         # a law without tangential springs keeps every spring at zero: nothing to carry over
         carry = not self._law_bits & LAW_NO_SPRING
-        self._use_list(self.search.build(self._s, self.clist, carry=carry))
+        self._use_list(self.search.build(self._s, self.clist, carry=carry,
+                                         fast=self._fast_grains()))
         self.epair = np.zeros(self.clist.n_pairs)
         if self.clist.builds % ORDER_CHECK_BUILDS == 0 and self._scattered(at_refresh=False):
             self._sort_due = True  # at the next segment's start (`_sorted_if_due`)
@@ -333,7 +355,8 @@ class Simulation:
 
     def _thresholds(self) -> tuple[float, float]:
         # A pair is missed only if its two bodies together moved more than its skin: small
-        # bodies may move skin/2 each, a large body skin_big - skin/2.
+        # bodies may move skin/2 each, a large body skin_big - skin/2 (`ContactList.big`;
+        # two large bodies have the skin 2 skin_big - skin).
         return (0.5 * self.search.skin) ** 2, (self.search.skin_big - 0.5 * self.search.skin) ** 2
 
     def _steps(self, nsteps: int, writers: Sequence, stops: Sequence) -> str | None:
@@ -352,7 +375,7 @@ class Simulation:
             moved = kernels.kick_drift(s.pos, s.vel, s.omega, s.theta, self.inv_mass,
                                        self.inv_inertia, s.kind, s.force, s.torque,
                                        self.gravity, self.drag, self.dt, s.width,
-                                       self.clist.pos_at_build, self.is_big, thr2, thr2_big,
+                                       self.clist.pos_at_build, self.clist.big, thr2, thr2_big,
                                        s.shape_id, s.radius, self.clist.theta_at_build,
                                        self.fix_x, self.fix_rot)
             self.steps += 1
@@ -449,7 +472,7 @@ class Simulation:
                 n - k, pending, self.rebuild_every, base, self.t_start, self.dt, self.gravity,
                 self.drag, s.width, s.pos, s.vel, s.omega, s.theta, s.radius, s.mass,
                 self.inv_mass, self.inv_inertia, s.kind, s.force, s.torque, self.fix_x,
-                self.fix_rot, self.is_big, thr2, thr2_big, sid, vstart, verts, normals,
+                self.fix_rot, c.big, thr2, thr2_big, sid, vstart, verts, normals,
                 rounding, c.start, self.pi, c.j, self.prow, c.spring, c.fpair,
                 self.epair, c.rstart, c.rev, self.rpos, self.loads, c.pos_at_build,
                 c.theta_at_build, self.table.rows, self.law, self._mem(plan.index), plan.every,
@@ -523,7 +546,7 @@ class Simulation:
         """Kinetic, gravitational and elastic energy (m d^2/tau_c^2), valid in a callback."""
         s = self._s
         ek, ep, ee = kernels.energies(s.pos, s.vel, s.omega, s.mass, self.inv_inertia, s.kind,
-                                      self.gravity, self.epair)
+                                      self.gravity, self.epair, self.clist.start)
         return {"e_kin": ek, "e_pot": ep, "e_el": ee}
 
     def contacts(self) -> dict:
@@ -666,6 +689,11 @@ class Simulation:
         self._derive()
         self._sort_due = False
         self._synced = True
+        # a checkpoint from before the fast grains: its large bodies by size and shape
+        arrays = dict(arrays)
+        if arrays.get("big") is None:
+            arrays["big"] = ((self._s.radius > self.search.big_radius)
+                             | (self._s.shape_id >= 0))
         self._use_list(ContactList(**{f.name: (np.array(arrays[f.name]) if f.name != "builds"
                                                else int(arrays[f.name]))
                                       for f in fields(ContactList)}))

@@ -185,6 +185,7 @@ class ContactList:
     pos_at_build: np.ndarray  # (N, 2)
     builds: int = 0
     theta_at_build: np.ndarray = None  # (N,) orientation at the build (rotation rebuild test)
+    big: np.ndarray = None  # (N,) bool: searched with the large skin (large, shaped or fast)
 
     @property
     def n_pairs(self) -> int:
