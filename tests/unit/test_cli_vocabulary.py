@@ -45,8 +45,9 @@ def _kind(p) -> str:
     if ann is None and hasattr(p, "type"):
         return p.type.name
     ann = getattr(ann, "__name__", None) if isinstance(ann, type) else ann
-    # Optional[X] and List[X] (a repeatable flag) have the meaning of X
-    return re.sub(r"^(Optional|List)\[", "", str(ann).replace("typing.", "")).rstrip("]")
+    # Optional[X] and List[X] or list[X] (a repeatable flag; typer keeps the spelling of the
+    # annotation) have the meaning of X
+    return re.sub(r"^(Optional|List|list)\[", "", str(ann).replace("typing.", "")).rstrip("]")
 
 
 def test_there_are_commands():

@@ -138,13 +138,15 @@ def pair_forces(pos, vel, omega, radius, inv_mass, pi, pj, prow, spring, fpair, 
     what `_body_sum` reads, one run per body: `slot_tables`), springs updated in place, and
     with ``want_f`` (or a shaped member) the pair's forces into ``fpair[p]``
     (`ContactList.fpair`: what `Simulation.contacts` reads; not needed on the steps in
-    between). One flat loop over the slots: rows of a few
-    slots each cost a mispredicted loop exit per body (a pass over the bodies doing their
-    rows and then their sums in one go measured 1.1x slower). The slots with a shaped member
-    (``shaped_slots``) have a loop of their own: a call in the disk loop made it keep its
-    array bounds on the stack. Indices are made unsigned before use, which spares numba's
-    negative-index wraparound on every array read. ``m_eff``: each disk slot's reduced mass
-    (`slot_tables`). ``tag``: the `contact.law_tag` of ``rows``' `contact.law_flags`."""
+    between). ``m_eff``: each slot's reduced mass (`slot_tables`); ``tag``: the
+    `contact.law_tag` of ``rows``' `contact.law_flags`.
+
+    One flat loop over the slots: rows of a few slots each cost a mispredicted loop exit
+    per body (a pass over the bodies doing their rows and then their sums in one go measured
+    1.1x slower). The slots with a shaped member (``shaped_slots``) have a loop of their
+    own: a call in the disk loop made it keep its array bounds on the stack. Indices are
+    made unsigned before use, which spares numba's negative-index wraparound on each array
+    read."""
     for p in nb.prange(pj.shape[0]):
         law = law_of(tag)  # inside the loop, where the outlined parallel body sees a constant
         row = np.uint32(prow[p])
