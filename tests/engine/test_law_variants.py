@@ -93,7 +93,7 @@ def test_compiled_variant_pass_matches_the_general_pass():
         for law in (law_of(sim.law), 0):
             spring, fpair = c.spring.copy(), c.fpair.copy()
             epair, loads = sim.epair.copy(), sim.loads.copy()
-            kernels.pair_forces(st.pos, st.vel, st.omega, st.radius, sim.inv_mass, sim.pi, c.j,
+            kernels.pair_forces(st.pos, st.vel, st.omega, st.radius, sim.pi, c.j,
                                 sim.prow, spring, fpair, epair, sim.table.rows, st.width,
                                 sim.dt, True, st.theta, *sim._shape_args, sim.rpos, loads,
                                 law_tag(law), sim.opos, True, sim.sslots, sim.m_eff)

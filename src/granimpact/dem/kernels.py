@@ -98,8 +98,7 @@ def slot_tables(kind, shape_of, start, pj, rstart, rev, inv_mass):
     sequential read instead of two kinds and two shape ids of scattered bodies), the first
     member i, where the slot's loads on i and on its second member j go in `pair_forces`'
     ``loads`` (``opos``, ``rpos``), the slots with a shaped member (`pair_forces` does them
-    in a loop of their own), the bodies with such a slot of their own (`_body_sum`) and the
-    pair's reduced mass (a fixed body counts as infinite mass), which saves the force pass
+    in a loop of their own) and the pair's reduced mass (a fixed body counts as infinite mass), which saves the force pass
     two scattered reads and a division per slot.
 
     Body i's run of loads starts at start[i] + rstart[i] (all runs before it hold one load
@@ -112,7 +111,6 @@ def slot_tables(kind, shape_of, start, pj, rstart, rev, inv_mass):
     opos = np.empty(pj.shape[0], np.int64)
     rpos = np.empty(pj.shape[0], np.int64)
     m_eff = np.empty(pj.shape[0])
-    shaped_own = np.zeros(n, np.bool_)
     for i in nb.prange(n):
         for p in range(start[i], start[i + 1]):
             j = pj[p]
@@ -120,17 +118,16 @@ def slot_tables(kind, shape_of, start, pj, rstart, rev, inv_mass):
             r = 3 * np.int32(kind[i]) + np.int32(kind[j])
             if shape_of[i] >= 0 or shape_of[j] >= 0:
                 r += SHAPED
-                shaped_own[i] = True
             prow[p] = r
             pi[p] = i
             opos[p] = p + rstart[i]
         for q in range(rstart[i], rstart[i + 1]):
             rpos[rev[q]] = start[i + 1] + q
-    return prow, pi, opos, rpos, np.flatnonzero(prow >= SHAPED), m_eff, shaped_own
+    return prow, pi, opos, rpos, np.flatnonzero(prow >= SHAPED), m_eff
 
 
 @nb.njit(parallel=True, cache=True, fastmath={"contract"})
-def pair_forces(pos, vel, omega, radius, inv_mass, pi, pj, prow, spring, fpair, epair, rows,
+def pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair, rows,
                 width, dt, want_energy, theta, shape_of, vstart, verts, normals, rounding,
                 rpos, loads, tag, opos, want_f, shaped_slots, m_eff):
     """The load of every pair slot p = (pi[p], pj[p]) on its first member into
@@ -193,18 +190,17 @@ def pair_forces(pos, vel, omega, radius, inv_mass, pi, pj, prow, spring, fpair, 
             # the call also keeps the loop from being vectorised: the vector form, all
             # gathers, measured 1.4x slower on the development machine
             _shaped_slot(pi[p], pj[p], p, prow[p] - SHAPED, pos, vel, omega, radius, theta,
-                         inv_mass, spring, fpair, epair, rows, width, dt, want_energy,
+                         m_eff[p], spring, fpair, epair, rows, width, dt, want_energy,
                          shape_of, vstart, verts, normals, rounding, rpos, loads, law, opos)
 
 
 @nb.njit(cache=True, fastmath={"contract"})
-def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring, fpair, epair,
+def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, m_eff, spring, fpair, epair,
                  rows, width, dt, want_energy, shape_of, vstart, verts, normals, rounding, rpos,
                  loads, law, opos):
-    """Pair slot p = (i, j) with a shaped member; pairs of two shaped bodies do not interact.
-    Its load on i carries the force only: `_body_sum` adds the explicit torque on i from
-    ``fpair`` after the rest."""
-    m_eff = 1.0 / (inv_mass[i] + inv_mass[j])
+    """Pair slot p = (i, j) with a shaped member (``m_eff``: its reduced mass); pairs of two
+    shaped bodies do not interact. The torque on each member is explicit, so its loads carry
+    it as a torque shift with no tangential force."""
     hit = False
     g_first = shape_of[i] < 0
     # two calls rather than a swap of i and j: the parallel loop's index may be unsigned, and
@@ -245,10 +241,10 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring,
     loads[o, 0] = fpair[p, 0]
     loads[o, 1] = fpair[p, 1]
     loads[o, 2] = 0.0
-    loads[o, 3] = 0.0
+    loads[o, 3] = fpair[p, 5]
     loads[q, 0] = -fpair[p, 0]
     loads[q, 1] = -fpair[p, 1]
-    loads[q, 2] = 0.0  # the torque on j is explicit
+    loads[q, 2] = 0.0
     loads[q, 3] = fpair[p, 6]
     spring[p, 0] = sx
     spring[p, 1] = sy
@@ -257,11 +253,10 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, inv_mass, spring,
 
 
 @nb.njit(inline="always", cache=True)
-def _body_sum(i, radius, start, rstart, loads, prow, shaped_own, fpair):
+def _body_sum(i, radius, start, rstart, loads):
     """Contact force (fx, fy) and torque on body i: its run of ``loads`` (`slot_tables`:
     its own slots, then the slots where it is the second member), in order: a fixed order
-    (no atomics, the same bits for any thread count) in one loop. A body with an own slot
-    with a shaped member (``shaped_own``) adds those slots' explicit torques last."""
+    (no atomics, the same bits for any thread count) in one loop."""
     fx = 0.0
     fy = 0.0
     tq = 0.0
@@ -272,24 +267,17 @@ def _body_sum(i, radius, start, rstart, loads, prow, shaped_own, fpair):
         tq += loads[k, 2]
         shift += loads[k, 3]
     # torque -(r_i - x/2) ft summed as -r_i sum(ft) + sum(x ft / 2); the shift is 0 with
-    # the radius lever arm (a reverse load of a shaped pair brings its torque as a shift)
+    # the radius lever arm (a load of a shaped pair brings its whole torque as a shift)
     tq = tq * -radius[i] + shift
-    if shaped_own[i]:
-        tqx = 0.0
-        for p in range(start[i], start[i + 1]):
-            if prow[p] >= SHAPED and fpair[p, 7] != 0.0:
-                tqx += fpair[p, 5]
-        tq += tqx
     return fx, fy, tq
 
 
 @nb.njit(inline="always", cache=True)
 def _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads,
-                   prow, shaped_own, fpair, force, torque, gravity, drag, half_dt, fix_x,
-                   fix_rot):
+                   force, torque, gravity, drag, half_dt, fix_x, fix_rot):
     """Body i's force and torque into ``force`` / ``torque``, then its second half kick;
     False for a wall particle (fixed: no kick)."""
-    fx, fy, tq = _body_sum(i, radius, start, rstart, loads, prow, shaped_own, fpair)
+    fx, fy, tq = _body_sum(i, radius, start, rstart, loads)
     force[i, 0] = fx
     force[i, 1] = fy
     torque[i] = tq
@@ -350,13 +338,12 @@ def _kick_drift_body(i, pos, vel, omega, theta, inv_mass, inv_inertia, force, to
 
 
 @nb.njit(parallel=True, cache=True)
-def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads, prow,
-             shaped_own, fpair, force, torque, gravity, drag, half_dt, fix_x, fix_rot):
+def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads, force,
+             torque, gravity, drag, half_dt, fix_x, fix_rot):
     n = vel.shape[0]
     for i in nb.prange(n):
         _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads,
-                       prow, shaped_own, fpair, force, torque, gravity, drag, half_dt, fix_x,
-                       fix_rot)
+                       force, torque, gravity, drag, half_dt, fix_x, fix_rot)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -479,8 +466,7 @@ def region_forces(b, start, rstart, rev, fpair, feature_region, n_regions):
 
 @nb.njit(parallel=True, cache=True)
 def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, kind, start,
-                   rstart, loads, prow, shaped_own, fpair, force, torque, gravity, drag, dt, width,
-                   fix_x, fix_rot, pos_at_build, is_big, thr2, thr2_big, shape_of,
+                   rstart, loads, force, torque, gravity, drag, dt, width, fix_x, fix_rot, pos_at_build, is_big, thr2, thr2_big, shape_of,
                    theta_at_build, terms, want_terms, rec, stash):
     """`sum_kick` of one step and `kick_drift` of the next in one pass over the bodies (one
     parallel region and one sweep of the arrays instead of two), the same operations in the
@@ -493,8 +479,8 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
     for i in nb.prange(n):
         u = np.uint64(i)  # an unsigned index: no negative-index wraparound (`pair_forces`)
         if not _sum_kick_body(u, vel, omega, radius, inv_mass, inv_inertia, kind, start,
-                              rstart, loads, prow, shaped_own, fpair, force, torque, gravity, drag,
-                              half_dt, fix_x, fix_rot):
+                              rstart, loads, force, torque, gravity, drag, half_dt, fix_x,
+                              fix_rot):
             continue
         if want_terms:
             _energy_terms(u, pos, vel, omega, mass, inv_inertia, gravity, terms)
@@ -555,7 +541,7 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
             fix_x, fix_rot, is_big, thr2, thr2_big, shape_of, vstart, verts, normals, rounding,
             start, pi, pj, prow, spring, fpair, epair, rstart, rev, rpos, loads,
             pos_at_build, theta_at_build, rows, tag, rec, rec_every, feature_region, n_regions,
-            out, energy_last, opos, shaped_slots, m_eff, shaped_own):
+            out, energy_last, opos, shaped_slots, m_eff):
     """Up to ``nmax`` velocity-Verlet steps in one call (no return to Python per step).
 
     Returns (steps completed, rebuild): with rebuild True, one more step has drifted and
@@ -589,19 +575,18 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
         step = steps0 + done
         recorded = rec >= 0 and rec_every > 0 and step % rec_every == 0
         want_e = recorded or (energy_last and done == nmax)
-        pair_forces(pos, vel, omega, radius, inv_mass, pi, pj, prow, spring, fpair, epair,
+        pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair,
                     rows, width, dt, want_e, theta, shape_of, vstart, verts, normals, rounding,
                     rpos, loads, tag, opos, done == nmax, shaped_slots, m_eff)
         if done < nmax:  # a next step in this call: its kick and drift in the same pass
             drifted = sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass,
-                                     inv_inertia, kind, start, rstart, loads, prow, shaped_own,
-                                     fpair, force, torque, gravity, drag, dt, width, fix_x,
-                                     fix_rot,
-                                     pos_at_build, is_big, thr2, thr2_big, shape_of,
-                                     theta_at_build, terms, recorded, rec, stash)
+                                     inv_inertia, kind, start, rstart, loads, force, torque,
+                                     gravity, drag, dt, width, fix_x, fix_rot, pos_at_build,
+                                     is_big, thr2, thr2_big, shape_of, theta_at_build, terms,
+                                     recorded, rec, stash)
         else:
-            sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads, prow,
-                     shaped_own, fpair, force, torque, gravity, drag, half_dt, fix_x, fix_rot)
+            sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads,
+                     force, torque, gravity, drag, half_dt, fix_x, fix_rot)
             if rec >= 0:
                 _stash_body(rec, pos, vel, omega, theta, stash)
         if rec >= 0:

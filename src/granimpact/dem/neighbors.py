@@ -160,21 +160,27 @@ def _stencil(seg, c, cx, cy, ncx, ncy, wide, cell_start):
 
 
 @nb.njit(inline="always", cache=True)
+def _pair_within(i, j, pos, radius, width, cut, theta, shape_of, vstart, verts, normals,
+                 rounding, core_radius):
+    """Whether bodies i < j are within the cut: `_within`, refined by the polygon distance
+    when one is shaped. The circle test here, the polygon test as a call: inlined, its code
+    made the large bodies' loop many times slower even when no body is shaped."""
+    return _within(pos, radius, i, j, width, cut) and (
+        (shape_of[i] < 0 and shape_of[j] < 0)
+        or _polygon_pair(i, j, pos, radius, width, cut, theta, shape_of, vstart, verts,
+                         normals, rounding, core_radius))
+
+
+@nb.njit(inline="always", cache=True)
 def _big_pair(b, m, pos, radius, kind, width, is_big, fast, cut_one, cut_two, theta, shape_of,
               vstart, verts, normals, rounding, core_radius):
     """Whether large body b and body m make a pair of `_big_pairs` (found once: a pair of two
     large bodies from the first, one with a fast grain from the grain: `_fast_pairs`)."""
     if m == b or fast[m] or (is_big[m] and m < b) or (kind[b] == WALL and kind[m] == WALL):
         return False
-    i = min(b, m)
-    j = max(b, m)
-    cut = cut_two if is_big[m] else cut_one
-    # the circle test here, the polygon test as a call: inlined, its code made the whole
-    # loop many times slower even when no body is shaped
-    return _within(pos, radius, i, j, width, cut) and (
-        (shape_of[i] < 0 and shape_of[j] < 0)
-        or _polygon_pair(i, j, pos, radius, width, cut, theta, shape_of, vstart, verts,
-                         normals, rounding, core_radius))
+    return _pair_within(min(b, m), max(b, m), pos, radius, width,
+                        cut_two if is_big[m] else cut_one, theta, shape_of, vstart, verts,
+                        normals, rounding, core_radius)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -240,10 +246,8 @@ def _fast_scan(k, fast_idx, bigs, pos, radius, width, cell_start, items, ncx, nc
                 m = items[q]
                 i = min(f, m)
                 j = max(f, m)
-                if _within(pos, radius, i, j, width, skin_big) and (
-                        shape_of[m] < 0
-                        or _polygon_pair(i, j, pos, radius, width, skin_big, theta, shape_of,
-                                         vstart, verts, normals, rounding, core_radius)):
+                if _pair_within(i, j, pos, radius, width, skin_big, theta, shape_of, vstart,
+                                verts, normals, rounding, core_radius):
                     if write:
                         pa[o] = i
                         pb[o] = j
@@ -253,10 +257,8 @@ def _fast_scan(k, fast_idx, bigs, pos, radius, width, cell_start, items, ncx, nc
         m = bigs[r] if r < bigs.shape[0] else fast_idx[k + 1 + r - bigs.shape[0]]
         i = min(f, m)
         j = max(f, m)
-        if _within(pos, radius, i, j, width, cut_two) and (
-                shape_of[m] < 0
-                or _polygon_pair(i, j, pos, radius, width, cut_two, theta, shape_of, vstart,
-                                 verts, normals, rounding, core_radius)):
+        if _pair_within(i, j, pos, radius, width, cut_two, theta, shape_of, vstart, verts,
+                        normals, rounding, core_radius):
             if write:
                 pa[o] = i
                 pb[o] = j
@@ -464,7 +466,8 @@ def _reverse(start, pj, n):
 @nb.njit(cache=True)
 def _grid(pos, radius, big_radius, skin, width, fast):
     """The cell grid of the bodies no larger than ``big_radius`` and not ``fast``: (is_big,
-    small bodies, large bodies, cells along x, cells along y, cell size, lowest y). One pass
+    small bodies, large bodies, cells along x, cells along y, cell size, lowest y, largest
+    radius of a small body). One pass
     instead of the numpy masks, index lists and reductions it replaces, which cost a rebuild
     about as much as the sort into cells."""
     n = pos.shape[0]
@@ -499,7 +502,7 @@ def _grid(pos, radius, big_radius, skin, width, fast):
     if ncx < 3:  # the half stencil needs three distinct columns; else one column
         ncx = 1
     ncy = int((ymax - ymin) // cs) + 1
-    return is_big, small_idx, bigs, ncx, ncy, cs, ymin
+    return is_big, small_idx, bigs, ncx, ncy, cs, ymin, rmax
 
 
 @nb.njit(cache=True)
@@ -539,6 +542,10 @@ class NeighborSearch:
         self.skin_big = float(max(skin_big, skin))
         self.big_radius = float(big_radius)
 
+    def large(self, state) -> np.ndarray:
+        """The bodies searched with the large skin whatever their speed: by size or shape."""
+        return (state.radius > self.big_radius) | (state.shape_id >= 0)
+
     def build(self, state, old: ContactList | None = None, carry: bool = True,
               fast: np.ndarray | None = None) -> ContactList:
         """The contact list of ``state``, with the springs of ``old`` carried over by pair
@@ -549,8 +556,8 @@ class NeighborSearch:
         n = state.n
         if fast is None:
             fast = np.zeros(n, np.bool_)
-        is_big, small_idx, bigs, ncx, ncy, cs, ymin = _grid(pos, radius, self.big_radius,
-                                                             self.skin, width, fast)
+        is_big, small_idx, bigs, ncx, ncy, cs, ymin, rmax = _grid(
+            pos, radius, self.big_radius, self.skin, width, fast)
         cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
         t = state.shape_table()
         cells = _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, self.skin)
@@ -559,7 +566,6 @@ class NeighborSearch:
                          self.skin, state.theta, state.shape_id, t.vstart, t.verts, t.normals,
                          t.rounding, t.core_radius)
         if fast.any():
-            rmax = float(radius[small_idx].max()) if len(small_idx) else 0.0
             quick = _fast_pairs(pos, radius, width, bigs[fast[bigs]], large, cell_start, items,
                                 ncx, ncy, cs, ymin, rmax, self.skin_big, self.skin,
                                 state.theta, state.shape_id, t.vstart, t.verts, t.normals,
@@ -575,4 +581,4 @@ class NeighborSearch:
         fpair = np.zeros((len(pj), 8))  # recomputed by the force pass before any use
         rstart, rev = _reverse(start, pj, n)
         return ContactList(start, pj, spring, fpair, rstart, rev, pos.copy(), builds,
-                           state.theta.copy(), is_big | (state.shape_id >= 0))
+                           state.theta.copy(), self.large(state) | fast)

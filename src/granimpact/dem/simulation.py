@@ -50,7 +50,7 @@ REORDER_MODES = ("auto", "on", "off")
 #: the per-body fields of `State` that a step changes
 _DYNAMIC = ("pos", "vel", "omega", "theta", "force", "torque")
 #: what `Simulation._use_list` makes for each contact list (`kernels.slot_tables`)
-_SLOT_TABLES = ("prow", "pi", "opos", "rpos", "sslots", "m_eff", "shaped_own", "loads")
+_SLOT_TABLES = ("prow", "pi", "opos", "rpos", "sslots", "m_eff", "loads")
 
 
 def set_threads(threads: int | None) -> int:
@@ -105,6 +105,7 @@ class Simulation:
         self.sorts = 0      # re-sorts so far
         self._sort_due = False
         self._synced = True  # ``state`` holds the latest step
+        self.clist = None
         self._use_contact(contact)
         self.dt = float(dt)
         self.gravity = contact.gravity if gravity is None else float(gravity)
@@ -117,7 +118,6 @@ class Simulation:
         self.search = NeighborSearch(skin, skin_big, big_radius=big)
         self.steps = 0
         self.t_start = state.time  # time = t_start + steps * dt, free of accumulated round-off
-        self.clist = None
         self.history_dropped = 0  # history pairs no longer within the list's cut-off
         with compile_notice("forces"):  # the first force pass compiles the kernels
             self.refresh(history)
@@ -255,9 +255,8 @@ class Simulation:
         """Make ``clist`` the contact list, with its per-slot tables and load runs."""
         s = self._s
         self.clist = clist
-        (self.prow, self.pi, self.opos, self.rpos, self.sslots, self.m_eff,
-         self.shaped_own) = kernels.slot_tables(s.kind, s.shape_id, clist.start, clist.j,
-                                                clist.rstart, clist.rev, self.inv_mass)
+        self.prow, self.pi, self.opos, self.rpos, self.sslots, self.m_eff = kernels.slot_tables(
+            s.kind, s.shape_id, clist.start, clist.j, clist.rstart, clist.rev, self.inv_mass)
         self.loads = np.zeros((2 * clist.n_pairs, 4))
 
     def _fast_grains(self) -> np.ndarray:
@@ -285,14 +284,14 @@ class Simulation:
 
     def _forces(self, want_energy: bool, half_dt: float = 0.0, spring_dt: float | None = None) -> None:
         s, c = self._s, self.clist
-        kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.inv_mass, self.pi, c.j,
+        kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.pi, c.j,
                             self.prow, c.spring, c.fpair, self.epair, self.table.rows,
                             s.width, self.dt if spring_dt is None else spring_dt,
                             want_energy, s.theta, *self._shape_args, self.rpos, self.loads,
                             self.law, self.opos, True, self.sslots, self.m_eff)
         kernels.sum_kick(s.vel, s.omega, s.radius, self.inv_mass, self.inv_inertia, s.kind,
-                         c.start, c.rstart, self.loads, self.prow, self.shaped_own, c.fpair,
-                         s.force, s.torque, self.gravity, self.drag, half_dt, self.fix_x, self.fix_rot)
+                         c.start, c.rstart, self.loads, s.force, s.torque, self.gravity,
+                         self.drag, half_dt, self.fix_x, self.fix_rot)
 
     def _needs_rebuild(self, moved: int) -> bool:
         # the displacement test holds with a fixed period too: a body beyond its limit could
@@ -327,7 +326,7 @@ class Simulation:
         self.table = ContactTable(contact)
         self._law_bits = law_flags(self.table.rows)
         self.law = law_tag(self._law_bits)
-        if self._law_bits & LAW_NO_SPRING and getattr(self, "clist", None) is not None:
+        if self._law_bits & LAW_NO_SPRING and self.clist is not None:
             self.clist.spring[...] = 0.0  # such a law neither reads nor writes them
 
     # -- stepping -----------------------------------------------------------------------
@@ -477,7 +476,7 @@ class Simulation:
                 self.epair, c.rstart, c.rev, self.rpos, self.loads, c.pos_at_build,
                 c.theta_at_build, self.table.rows, self.law, self._mem(plan.index), plan.every,
                 plan.feature_region, plan.n_regions, out[k:], energy_last, self.opos,
-                self.sslots, self.m_eff, self.shaped_own)
+                self.sslots, self.m_eff)
             self.steps = base + done
             k += done
             pending = False
@@ -692,8 +691,7 @@ class Simulation:
         # a checkpoint from before the fast grains: its large bodies by size and shape
         arrays = dict(arrays)
         if arrays.get("big") is None:
-            arrays["big"] = ((self._s.radius > self.search.big_radius)
-                             | (self._s.shape_id >= 0))
+            arrays["big"] = self.search.large(self._s)
         self._use_list(ContactList(**{f.name: (np.array(arrays[f.name]) if f.name != "builds"
                                                else int(arrays[f.name]))
                                       for f in fields(ContactList)}))
