@@ -101,3 +101,19 @@ def test_compiled_variant_pass_matches_the_general_pass():
         assert np.count_nonzero(out[0][1][:, 2]) > n  # many contacts
         for a, b in zip(*out):
             assert np.allclose(a, b, rtol=REL, atol=REL * np.abs(b).max())
+
+
+def test_branch_hint_keeps_the_condition():
+    # `unlikely` only marks a branch for the compiler: both outcomes must come through, or
+    # the Coulomb cap (which sits behind it) would never, or always, apply
+    import numba as nb
+
+    from granimpact.dem.contact.hints import unlikely
+
+    @nb.njit
+    def pick(x, limit):
+        if unlikely(x > limit):
+            return 1
+        return 0
+
+    assert [pick(x, 1.0) for x in (0.5, 1.0, 1.5, np.inf, np.nan)] == [0, 0, 1, 1, 0]

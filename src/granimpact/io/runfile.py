@@ -54,6 +54,20 @@ def series_columns(series) -> list:
     return list(SERIES_COLUMNS) + [k for k in series if k not in SERIES_COLUMNS]
 
 
+def series_csv(series, columns) -> str:
+    """The series as CSV text: a header of the column names, then one line per row, each
+    value as ``%.10g`` (10 significant digits) and a missing value (NaN) as an empty field.
+    Formatted a row at a time with one format string: pandas' ``to_csv`` with a float
+    format calls Python once per value, a tenth of a 100 tau_c impact's wall time."""
+    rows = np.column_stack([np.asarray(series[k], np.float64) for k in columns])
+    line = ",".join(["%.10g"] * len(columns))
+    text = [line % tuple(r) for r in rows.tolist()]
+    if np.isnan(rows).any():  # rare (none in an impact's own series): mend those lines
+        for n in np.flatnonzero(np.isnan(rows).any(axis=1)):
+            text[n] = ",".join("" if v != v else "%.10g" % v for v in rows[n].tolist())
+    return "\n".join([",".join(columns), *text]) + "\n"
+
+
 def _ds(group, name, data, compress: bool = True):
     """A dataset; larger ones chunked and gzip-compressed, or (``compress=False``, snapshots)
     stored plain with a Fletcher-32 checksum, so that damage is still detected on reading."""
@@ -130,9 +144,8 @@ class RunWriter:
         # old pair, or no run file (the run counts as not done), or the new pair.
         try:
             if csv:
-                frame = pd.DataFrame({k: series[k] for k in columns})
                 with atomic_path(self.path.with_suffix(".csv")) as tmp:
-                    frame.to_csv(tmp, index=False, float_format="%.10g")
+                    Path(tmp).write_text(series_csv(series, columns))
                     if self.path.exists():
                         self.path.unlink()
         except BaseException as exc:

@@ -22,6 +22,8 @@ import math
 
 import numba as nb
 
+from .hints import unlikely
+
 ROTATE_EPS = 1e-10  # relative size of a normal spring component that is not worth a carry
 
 
@@ -44,7 +46,7 @@ def rotate_spring(sx, sy, nx, ny, kt, fcap):
 def coulomb_cap(ftx, fty, sx, sy, vtx, vty, kt, eta_t, fmax, reset_with_damping):
     """Cap the trial force at fmax; returns (ftx, fty, sx, sy) with the spring reset."""
     ft2 = ftx * ftx + fty * fty
-    if ft2 > fmax * fmax:
+    if unlikely(ft2 > fmax * fmax):
         ftm = math.sqrt(ft2)
         scale = fmax / ftm
         ftx *= scale
