@@ -111,3 +111,35 @@ def test_wall_rows_do_exert_x_forces_without_friction():
     px0 = float(state.mass[g] @ state.vel[g, 0])
     sim.run(2000)
     assert abs(float(state.mass[g] @ state.vel[g, 0]) - px0) > 1e-6
+
+
+def test_energies_are_the_sums_over_bodies_and_overlaps():
+    # the engine sums the energies in blocks of 1024 bodies and in interleaved lanes; here
+    # they are recomputed from the definitions with numpy, over every pair by brute force:
+    # 2500 bodies (blocks and a remainder), walls (no energy of their own), overlaps across
+    # the periodic edge. Sums of a few thousand positive terms agree to ~n eps = 1e-12.
+    rng = np.random.default_rng(11)
+    n, width, g = 2500, 70.0, 0.3
+    pos = rng.random((n, 2)) * [width, 70.0]
+    radius = 0.4 + 0.2 * rng.random(n)
+    kind = np.where(rng.random(n) < 0.05, 1, 0)
+    vel = rng.normal(0, 0.3, (n, 2))
+    omega = rng.normal(0, 0.3, n)
+    mass = (2 * radius) ** 2
+    s = State(pos, vel, omega, radius, mass, kind, width)
+    sim = Simulation(s, ELASTIC, dt=0.01, gravity=g, threads=2)
+    e = sim.energies()
+    mob = kind == 0
+    inertia = 0.5 * mass * radius**2  # a uniform disk
+    e_kin = np.sum((0.5 * mass * (vel**2).sum(axis=1) + 0.5 * inertia * omega**2)[mob])
+    e_pot = np.sum((mass * g * pos[:, 1])[mob])
+    dx = pos[:, None, 0] - pos[None, :, 0]
+    dx -= width * np.round(dx / width)
+    dist = np.hypot(dx, pos[:, None, 1] - pos[None, :, 1])
+    x = radius[:, None] + radius[None, :] - dist
+    both_walls = (kind[:, None] == 1) & (kind[None, :] == 1)
+    touch = np.triu(x > 0, 1) & ~both_walls
+    e_el = np.sum(0.5 * ELASTIC.stiffness * x[touch] ** 2)
+    assert touch.sum() > 500
+    for got, want in ((e["e_kin"], e_kin), (e["e_pot"], e_pot), (e["e_el"], e_el)):
+        assert got == pytest.approx(want, rel=1e-12)

@@ -374,8 +374,7 @@ ENERGY_BLOCK = 1024
 def _energy_terms(i, pos, vel, omega, mass, inv_inertia, gravity, terms):
     """Body i's kinetic energy of translation and of rotation and its potential energy."""
     terms[i, 0] = 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
-    if inv_inertia[i] > 0:
-        terms[i, 1] = 0.5 * omega[i] ** 2 / inv_inertia[i]
+    terms[i, 1] = 0.5 * omega[i] ** 2 / inv_inertia[i] if inv_inertia[i] > 0 else 0.0
     terms[i, 2] = mass[i] * gravity * pos[i, 1]
 
 
@@ -386,7 +385,7 @@ def energies(pos, vel, omega, mass, inv_inertia, kind, gravity, epair, start):
     for i in nb.prange(pos.shape[0]):
         if kind[i] != WALL:
             _energy_terms(i, pos, vel, omega, mass, inv_inertia, gravity, terms)
-    return energy_sums(terms, kind, inv_inertia, epair, start)
+    return energy_sums(terms, epair, start)
 
 
 @nb.njit(cache=True)
@@ -493,32 +492,71 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
     return moved
 
 
+@nb.njit(inline="always", cache=True)
+def _sum4(a, lo, hi):
+    """a[lo:hi] summed in four interleaved lanes, then (l0 + l1) + (l2 + l3): four
+    independent chains of additions instead of one."""
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    p = lo
+    while p + 4 <= hi:
+        s0 += a[p]
+        s1 += a[p + 1]
+        s2 += a[p + 2]
+        s3 += a[p + 3]
+        p += 4
+    if p < hi:
+        s0 += a[p]
+    if p + 1 < hi:
+        s1 += a[p + 1]
+    if p + 2 < hi:
+        s2 += a[p + 2]
+    return (s0 + s1) + (s2 + s3)
+
+
 @nb.njit(parallel=True, cache=True)
-def energy_sums(terms, kind, inv_inertia, epair, start):
-    """The energies from the per-body terms (`_energy_terms`) and the pair energies, summed
+def energy_sums(terms, epair, start):
+    """The energies from the per-body terms (`_energy_terms`; a wall particle's row is 0:
+    the callers allocate ``terms`` zeroed and skip the walls) and the pair energies, summed
     in blocks of `ENERGY_BLOCK` bodies (see there), a pair's with its first member (row
     ``start``): a pair slot that does not touch adds an exact 0, so the sums do not depend
-    on which such slots the contact list holds."""
-    nblock = (terms.shape[0] + ENERGY_BLOCK - 1) // ENERGY_BLOCK
+    on which such slots the contact list holds. Within a block the sums run in four
+    interleaved lanes (bodies and slots by their position mod 4): one chain of additions
+    would wait on each addition's latency, and the energies took a tenth of a step."""
+    n = terms.shape[0]
+    nblock = (n + ENERGY_BLOCK - 1) // ENERGY_BLOCK
     part = np.zeros((nblock, 3))
     for b in nb.prange(nblock):
-        ek = 0.0
-        ep = 0.0
-        ee = 0.0
         lo = b * ENERGY_BLOCK
-        hi = min((b + 1) * ENERGY_BLOCK, terms.shape[0])
-        for p in range(start[lo], start[hi]):  # the block's bodies' own slots, in order
-            ee += epair[p]
-        for i in range(lo, hi):
-            if kind[i] == WALL:
-                continue
-            ek += terms[i, 0]
-            if inv_inertia[i] > 0:
-                ek += terms[i, 1]
-            ep += terms[i, 2]
-        part[b, 0] = ek
-        part[b, 1] = ep
-        part[b, 2] = ee
+        hi = min((b + 1) * ENERGY_BLOCK, n)
+        k0 = 0.0
+        k1 = 0.0
+        k2 = 0.0
+        k3 = 0.0
+        p0 = 0.0
+        p1 = 0.0
+        p2 = 0.0
+        p3 = 0.0
+        i = lo
+        while i + 4 <= hi:
+            k0 += terms[i, 0] + terms[i, 1]
+            k1 += terms[i + 1, 0] + terms[i + 1, 1]
+            k2 += terms[i + 2, 0] + terms[i + 2, 1]
+            k3 += terms[i + 3, 0] + terms[i + 3, 1]
+            p0 += terms[i, 2]
+            p1 += terms[i + 1, 2]
+            p2 += terms[i + 2, 2]
+            p3 += terms[i + 3, 2]
+            i += 4
+        while i < hi:
+            k0 += terms[i, 0] + terms[i, 1]
+            p0 += terms[i, 2]
+            i += 1
+        part[b, 0] = (k0 + k1) + (k2 + k3)
+        part[b, 1] = (p0 + p1) + (p2 + p3)
+        part[b, 2] = _sum4(epair, start[lo], start[hi])  # the block's bodies' own slots
     ek = 0.0
     ep = 0.0
     ee = 0.0
@@ -604,7 +642,7 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
             out[k, ROW_TORQUE] = torque[rec]
             if recorded:
                 if drifted >= 0:
-                    ek, ep, ee = energy_sums(terms, kind, inv_inertia, epair, start)
+                    ek, ep, ee = energy_sums(terms, epair, start)
                 else:
                     ek, ep, ee = energies(pos, vel, omega, mass, inv_inertia, kind, gravity,
                                           epair, start)
