@@ -98,8 +98,8 @@ def slot_tables(kind, shape_of, start, pj, rstart, rev, inv_mass):
     sequential read instead of two kinds and two shape ids of scattered bodies), the first
     member i, where the slot's loads on i and on its second member j go in `pair_forces`'
     ``loads`` (``opos``, ``rpos``), the slots with a shaped member (`pair_forces` does them
-    in a loop of their own) and the pair's reduced mass (a fixed body counts as infinite mass), which saves the force pass
-    two scattered reads and a division per slot.
+    in a loop of their own) and the pair's reduced mass (a fixed body counts as infinite
+    mass), which saves the force pass two scattered reads and a division per slot.
 
     Body i's run of loads starts at start[i] + rstart[i] (all runs before it hold one load
     per slot of their own and one per reverse slot): first its own slots in slot order,
@@ -372,16 +372,19 @@ ENERGY_BLOCK = 1024
 
 @nb.njit(inline="always", cache=True)
 def _energy_terms(i, pos, vel, omega, mass, inv_inertia, gravity, terms):
-    """Body i's kinetic energy of translation and of rotation and its potential energy."""
-    terms[i, 0] = 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
-    terms[i, 1] = 0.5 * omega[i] ** 2 / inv_inertia[i] if inv_inertia[i] > 0 else 0.0
-    terms[i, 2] = mass[i] * gravity * pos[i, 1]
+    """Body i's kinetic energy (translation, plus rotation) into terms[0, i] and its
+    potential energy into terms[1, i]."""
+    kin = 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2)
+    if inv_inertia[i] > 0:
+        kin += 0.5 * omega[i] ** 2 / inv_inertia[i]
+    terms[0, i] = kin
+    terms[1, i] = mass[i] * gravity * pos[i, 1]
 
 
 @nb.njit(parallel=True, cache=True)
 def energies(pos, vel, omega, mass, inv_inertia, kind, gravity, epair, start):
     """(kinetic, gravitational potential, elastic) energy of the mobile bodies and contacts."""
-    terms = np.zeros((pos.shape[0], 3))
+    terms = np.zeros((2, pos.shape[0]))
     for i in nb.prange(pos.shape[0]):
         if kind[i] != WALL:
             _energy_terms(i, pos, vel, omega, mass, inv_inertia, gravity, terms)
@@ -465,8 +468,9 @@ def region_forces(b, start, rstart, rev, fpair, feature_region, n_regions):
 
 @nb.njit(parallel=True, cache=True)
 def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, kind, start,
-                   rstart, loads, force, torque, gravity, drag, dt, width, fix_x, fix_rot, pos_at_build, is_big, thr2, thr2_big, shape_of,
-                   theta_at_build, terms, want_terms, rec, stash):
+                   rstart, loads, force, torque, gravity, drag, dt, width, fix_x, fix_rot,
+                   pos_at_build, is_big, thr2, thr2_big, shape_of, theta_at_build, terms,
+                   want_terms, rec, stash):
     """`sum_kick` of one step and `kick_drift` of the next in one pass over the bodies (one
     parallel region and one sweep of the arrays instead of two), the same operations in the
     same order. With ``want_terms``, each body's kinetic (translation, rotation) and
@@ -518,44 +522,21 @@ def _sum4(a, lo, hi):
 
 @nb.njit(parallel=True, cache=True)
 def energy_sums(terms, epair, start):
-    """The energies from the per-body terms (`_energy_terms`; a wall particle's row is 0:
+    """The energies from the per-body terms (`_energy_terms`; a wall particle's are 0:
     the callers allocate ``terms`` zeroed and skip the walls) and the pair energies, summed
     in blocks of `ENERGY_BLOCK` bodies (see there), a pair's with its first member (row
     ``start``): a pair slot that does not touch adds an exact 0, so the sums do not depend
     on which such slots the contact list holds. Within a block the sums run in four
     interleaved lanes (bodies and slots by their position mod 4): one chain of additions
     would wait on each addition's latency, and the energies took a tenth of a step."""
-    n = terms.shape[0]
+    n = terms.shape[1]
     nblock = (n + ENERGY_BLOCK - 1) // ENERGY_BLOCK
     part = np.zeros((nblock, 3))
     for b in nb.prange(nblock):
         lo = b * ENERGY_BLOCK
         hi = min((b + 1) * ENERGY_BLOCK, n)
-        k0 = 0.0
-        k1 = 0.0
-        k2 = 0.0
-        k3 = 0.0
-        p0 = 0.0
-        p1 = 0.0
-        p2 = 0.0
-        p3 = 0.0
-        i = lo
-        while i + 4 <= hi:
-            k0 += terms[i, 0] + terms[i, 1]
-            k1 += terms[i + 1, 0] + terms[i + 1, 1]
-            k2 += terms[i + 2, 0] + terms[i + 2, 1]
-            k3 += terms[i + 3, 0] + terms[i + 3, 1]
-            p0 += terms[i, 2]
-            p1 += terms[i + 1, 2]
-            p2 += terms[i + 2, 2]
-            p3 += terms[i + 3, 2]
-            i += 4
-        while i < hi:
-            k0 += terms[i, 0] + terms[i, 1]
-            p0 += terms[i, 2]
-            i += 1
-        part[b, 0] = (k0 + k1) + (k2 + k3)
-        part[b, 1] = (p0 + p1) + (p2 + p3)
+        part[b, 0] = _sum4(terms[0], lo, hi)
+        part[b, 1] = _sum4(terms[1], lo, hi)
         part[b, 2] = _sum4(epair, start[lo], start[hi])  # the block's bodies' own slots
     ek = 0.0
     ep = 0.0
@@ -592,7 +573,7 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
     is the same to the bit."""
     half_dt = 0.5 * dt
     n = pos.shape[0]
-    terms = np.zeros((n, 3))
+    terms = np.zeros((2, n))
     stash = np.zeros(6)
     done = 0
     drifted = -1  # moved-body count of a step already drifted by `sum_kick_drift`

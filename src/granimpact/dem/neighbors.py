@@ -467,9 +467,8 @@ def _reverse(start, pj, n):
 def _grid(pos, radius, big_radius, skin, width, fast):
     """The cell grid of the bodies no larger than ``big_radius`` and not ``fast``: (is_big,
     small bodies, large bodies, cells along x, cells along y, cell size, lowest y, largest
-    radius of a small body). One pass
-    instead of the numpy masks, index lists and reductions it replaces, which cost a rebuild
-    about as much as the sort into cells."""
+    radius of a small body). One pass instead of the numpy masks, index lists and reductions
+    it replaces, which cost a rebuild about as much as the sort into cells."""
     n = pos.shape[0]
     is_big = np.empty(n, np.bool_)
     nsmall = 0

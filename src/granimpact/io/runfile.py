@@ -62,9 +62,9 @@ def series_csv(series, columns) -> str:
     rows = np.column_stack([np.asarray(series[k], np.float64) for k in columns])
     line = ",".join(["%.10g"] * len(columns))
     text = [line % tuple(r) for r in rows.tolist()]
-    if np.isnan(rows).any():  # rare (none in an impact's own series): mend those lines
-        for n in np.flatnonzero(np.isnan(rows).any(axis=1)):
-            text[n] = ",".join("" if v != v else "%.10g" % v for v in rows[n].tolist())
+    # a NaN (none in an impact's own series) is an empty field: mend those lines
+    for n in np.flatnonzero(np.isnan(rows).any(axis=1)):
+        text[n] = ",".join("" if v != v else "%.10g" % v for v in rows[n].tolist())
     return "\n".join([",".join(columns), *text]) + "\n"
 
 
