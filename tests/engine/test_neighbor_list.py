@@ -143,3 +143,29 @@ def test_springs_follow_their_pair_or_start_at_zero_without_carry():
     assert np.array_equal(new.spring[kept, 1], new.j[kept] + 0.5)
     assert not new.spring[~kept].any()
     assert new.builds == old.builds + 1 == bare.builds
+
+
+def test_a_small_shaped_body_takes_the_large_skin():
+    # a shaped body may move skin_big - skin/2 before a rebuild, whatever its size: one
+    # smaller than big_radius must still be searched with skin_big, not paired in the cells
+    # with the small skin. A grain 0.6 d off a unit square's edge: beyond the small cut of
+    # its bounding circle (0.707 + 0.5 + 0.3 = 1.507 < 1.6 between the centres), within the
+    # large one, and within r + skin_big = 1.5 of the edge itself
+    from granimpact.dem.spheropolygon import Spheropolygon
+
+    s = random_system(n=300, width=12.3, seed=8)
+    s.pos[24:, 1] += 20.0  # the grains well away from the square
+    s.append(pos=(6.0, 8.0), vel=(0, 0), omega=0, radius=0.5, mass=1.0, kind=0)
+    s.append(pos=(6.0 - 1.6, 8.0), vel=(0, 0), omega=0, radius=0.5, mass=1.0, kind=0)
+    square = Spheropolygon.rectangle(1.0, 1.0)
+    s.append(pos=(6.0 - 1.6 - 1.6, 8.0), vel=(0, 0), omega=0, radius=square.bounding_radius,
+             mass=1.0, kind=2, shape=square)
+    search = NeighborSearch(skin=0.3, skin_big=1.0, big_radius=1.5)
+    assert square.bounding_radius < search.big_radius
+    c = search.build(s)
+    sq, near = s.n - 1, s.n - 2
+    found = {(i, int(j)) for i in range(s.n) for j in c.j[c.start[i]:c.start[i + 1]]}
+    assert (near, sq) in found
+    assert c.big[sq] and not c.big[near]
+    # the cells still pair the grains: the two disks 1.6 apart are beyond r_i + r_j + skin
+    assert (near, near - 1) not in found and (near - 1, near) not in found

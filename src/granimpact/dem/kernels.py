@@ -126,10 +126,53 @@ def slot_tables(kind, shape_of, start, pj, rstart, rev, inv_mass):
     return prow, pi, opos, rpos, np.flatnonzero(prow >= SHAPED), m_eff
 
 
+#: slots per block of `disk_order`: a block's bodies stay in cache between its two runs
+ORDER_BLOCK = 1024
+
+
+@nb.njit(parallel=True, cache=True)
+def disk_order(pos, radius, pi, pj, prow, width):
+    """The disk slots in the order `pair_forces` runs them: block by block of `ORDER_BLOCK`
+    slots, first the pairs that touch now, then the others, each in slot order.
+
+    The touching test is the law's first branch. In slot order its outcome is random (about
+    a third of the listed pairs of a dense bed do not touch), and each mispredicted branch
+    discards the work the processor had started on the following slots; grouped, it is
+    predicted except at the two ends of a run. Between rebuilds, pairs that open or close
+    are run in the wrong group, which costs time, not correctness: each slot writes its own
+    loads, so the order changes no result."""
+    n = pj.shape[0]
+    nblock = (n + ORDER_BLOCK - 1) // ORDER_BLOCK
+    count = np.zeros(nblock + 1, np.int64)
+    touch = np.empty(n, np.bool_)
+    for b in nb.prange(nblock):
+        c = 0
+        for p in range(b * ORDER_BLOCK, min(n, (b + 1) * ORDER_BLOCK)):
+            i = pi[p]
+            j = pj[p]
+            dx = min_image(pos[i, 0] - pos[j, 0], width)
+            dy = pos[i, 1] - pos[j, 1]
+            rsum = radius[i] + radius[j]
+            touch[p] = dx * dx + dy * dy < rsum * rsum
+            c += prow[p] < SHAPED
+        count[b + 1] = c
+    for b in range(nblock):
+        count[b + 1] += count[b]
+    order = np.empty(count[nblock], np.int32)  # as `slot_tables`: fewer than 2^31 slots
+    for b in nb.prange(nblock):
+        k = count[b]
+        for first in (True, False):
+            for p in range(b * ORDER_BLOCK, min(n, (b + 1) * ORDER_BLOCK)):
+                if prow[p] < SHAPED and touch[p] == first:
+                    order[k] = p
+                    k += 1
+    return order
+
+
 @nb.njit(parallel=True, cache=True, fastmath={"contract"})
 def pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair, rows,
                 width, dt, want_energy, theta, shape_of, vstart, verts, normals, rounding,
-                rpos, loads, tag, opos, want_f, shaped_slots, m_eff):
+                rpos, loads, tag, opos, want_f, shaped_slots, m_eff, order):
     """The load of every pair slot p = (pi[p], pj[p]) on its first member into
     ``loads[opos[p]]`` and on its second into ``loads[rpos[p]]`` (fx, fy, ft, torque shift:
     what `_body_sum` reads, one run per body: `slot_tables`), springs updated in place, and
@@ -144,11 +187,10 @@ def pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair, row
     own: a call in the disk loop made it keep its array bounds on the stack. Indices are
     made unsigned before use, which spares numba's negative-index wraparound on each array
     read."""
-    for p in nb.prange(pj.shape[0]):
+    for k in nb.prange(order.shape[0]):
         law = law_of(tag)  # inside the loop, where the outlined parallel body sees a constant
+        p = np.uint64(order[k])
         row = np.uint32(prow[p])
-        if row >= SHAPED:
-            continue
         i = np.uint32(pi[p])
         j = np.uint32(pj[p])
         dx = min_image(pos[i, 0] - pos[j, 0], width)
@@ -560,7 +602,7 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
             fix_x, fix_rot, is_big, thr2, thr2_big, shape_of, vstart, verts, normals, rounding,
             start, pi, pj, prow, spring, fpair, epair, rstart, rev, rpos, loads,
             pos_at_build, theta_at_build, rows, tag, rec, rec_every, feature_region, n_regions,
-            out, energy_last, opos, shaped_slots, m_eff):
+            out, energy_last, opos, shaped_slots, m_eff, order):
     """Up to ``nmax`` velocity-Verlet steps in one call (no return to Python per step).
 
     Returns (steps completed, rebuild): with rebuild True, one more step has drifted and
@@ -596,7 +638,7 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
         want_e = recorded or (energy_last and done == nmax)
         pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair,
                     rows, width, dt, want_e, theta, shape_of, vstart, verts, normals, rounding,
-                    rpos, loads, tag, opos, done == nmax, shaped_slots, m_eff)
+                    rpos, loads, tag, opos, done == nmax, shaped_slots, m_eff, order)
         if done < nmax:  # a next step in this call: its kick and drift in the same pass
             drifted = sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass,
                                      inv_inertia, kind, start, rstart, loads, force, torque,

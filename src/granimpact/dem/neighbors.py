@@ -464,8 +464,8 @@ def _reverse(start, pj, n):
 
 
 @nb.njit(cache=True)
-def _grid(pos, radius, big_radius, skin, width, fast):
-    """The cell grid of the bodies no larger than ``big_radius`` and not ``fast``: (is_big,
+def _grid(pos, radius, big_radius, skin, width, fast, shape_of):
+    """The cell grid of the disks no larger than ``big_radius`` and not ``fast``: (is_big,
     small bodies, large bodies, cells along x, cells along y, cell size, lowest y, largest
     radius of a small body). One pass instead of the numpy masks, index lists and reductions
     it replaces, which cost a rebuild about as much as the sort into cells."""
@@ -476,7 +476,9 @@ def _grid(pos, radius, big_radius, skin, width, fast):
     ymin = np.inf
     ymax = -np.inf
     for i in range(n):
-        is_big[i] = radius[i] > big_radius or fast[i]
+        # a shaped body of any size may turn as well as move before a rebuild: it takes the
+        # large skin (`NeighborSearch.large`), so it cannot be paired in the cells
+        is_big[i] = radius[i] > big_radius or fast[i] or shape_of[i] >= 0
         if not is_big[i]:
             nsmall += 1
             rmax = max(rmax, radius[i])
@@ -556,7 +558,7 @@ class NeighborSearch:
         if fast is None:
             fast = np.zeros(n, np.bool_)
         is_big, small_idx, bigs, ncx, ncy, cs, ymin, rmax = _grid(
-            pos, radius, self.big_radius, self.skin, width, fast)
+            pos, radius, self.big_radius, self.skin, width, fast, state.shape_id)
         cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
         t = state.shape_table()
         cells = _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, self.skin)

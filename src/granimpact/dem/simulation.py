@@ -50,7 +50,7 @@ REORDER_MODES = ("auto", "on", "off")
 #: the per-body fields of `State` that a step changes
 _DYNAMIC = ("pos", "vel", "omega", "theta", "force", "torque")
 #: what `Simulation._use_list` makes for each contact list (`kernels.slot_tables`)
-_SLOT_TABLES = ("prow", "pi", "opos", "rpos", "sslots", "m_eff", "loads")
+_SLOT_TABLES = ("prow", "pi", "opos", "rpos", "sslots", "m_eff", "loads", "order")
 
 
 def set_threads(threads: int | None) -> int:
@@ -258,6 +258,7 @@ class Simulation:
         self.prow, self.pi, self.opos, self.rpos, self.sslots, self.m_eff = kernels.slot_tables(
             s.kind, s.shape_id, clist.start, clist.j, clist.rstart, clist.rev, self.inv_mass)
         self.loads = np.zeros((2 * clist.n_pairs, 4))
+        self.order = kernels.disk_order(s.pos, s.radius, self.pi, clist.j, self.prow, s.width)
 
     def _fast_grains(self) -> np.ndarray:
         """The grains searched with the large skin at this build (`FAST_GRAINS`)."""
@@ -288,7 +289,7 @@ class Simulation:
                             self.prow, c.spring, c.fpair, self.epair, self.table.rows,
                             s.width, self.dt if spring_dt is None else spring_dt,
                             want_energy, s.theta, *self._shape_args, self.rpos, self.loads,
-                            self.law, self.opos, True, self.sslots, self.m_eff)
+                            self.law, self.opos, True, self.sslots, self.m_eff, self.order)
         kernels.sum_kick(s.vel, s.omega, s.radius, self.inv_mass, self.inv_inertia, s.kind,
                          c.start, c.rstart, self.loads, s.force, s.torque, self.gravity,
                          self.drag, half_dt, self.fix_x, self.fix_rot)
@@ -476,7 +477,7 @@ class Simulation:
                 self.epair, c.rstart, c.rev, self.rpos, self.loads, c.pos_at_build,
                 c.theta_at_build, self.table.rows, self.law, self._mem(plan.index), plan.every,
                 plan.feature_region, plan.n_regions, out[k:], energy_last, self.opos,
-                self.sslots, self.m_eff)
+                self.sslots, self.m_eff, self.order)
             self.steps = base + done
             k += done
             pending = False
