@@ -521,6 +521,9 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
     n = vel.shape[0]
     half_dt = 0.5 * dt
     moved = 0
+    # unsigned, as the loop's index (a signed one would make each test a float comparison);
+    # n when no body is recorded: no index matches
+    rec_u = np.uint64(rec) if rec >= 0 else np.uint64(n)
     for i in nb.prange(n):
         u = np.uint64(i)  # an unsigned index: no negative-index wraparound (`pair_forces`)
         if not _sum_kick_body(u, vel, omega, radius, inv_mass, inv_inertia, kind, start,
@@ -529,7 +532,7 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
             continue
         if want_terms:
             _energy_terms(u, pos, vel, omega, mass, inv_inertia, gravity, terms)
-        if i == rec:
+        if u == rec_u:
             _stash_body(u, pos, vel, omega, theta, stash)
         # the next step's half kick and drift
         moved += _kick_drift_body(u, pos, vel, omega, theta, inv_mass, inv_inertia, force,
