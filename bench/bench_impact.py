@@ -119,8 +119,43 @@ def run_lammps(cfg: ImpactConfig, bed, steps: int, nprocs: int, style: str, neig
             "rate": r["particle_steps_per_s"]}
 
 
-def best_of(n: int, fn):
-    return max((fn() for _ in range(n)), key=lambda r: r["rate"])
+def best(runs: list) -> dict:
+    return max(runs, key=lambda r: r["rate"])
+
+
+def measure_row(a, cfg, bed, bed_name: str, model: int, mode: str, w: int, notes: list) -> dict:
+    """One row: granimpact and each LAMMPS variant, best of ``a.repeats`` runs each. The
+    repeats take turns (granimpact, then each variant, then again), so that a machine whose
+    speed drifts during the row (a shared VM does) slows both codes alike."""
+    variants = [(s, n) for s, n in LAMMPS_VARIANTS if s in a.styles and n in a.neighbor]
+    snap_steps = int(round(a.snapshot_every / cfg.run.dt)) if mode == "shipped" else 0
+    ours, theirs, failed = [], {f"{s} {n}": [] for s, n in variants}, {}
+    for _ in range(a.repeats):
+        ours.append(run_granimpact(cfg, bed, a.t_max, w, mode, a.snapshot_every))
+        for style, nb in variants:
+            key = f"{style} {nb}"
+            if key in failed:
+                continue
+            try:
+                theirs[key].append(run_lammps(cfg, bed, ours[0]["steps"], w, style, nb,
+                                              snap_steps))
+            except Exception as exc:  # LAMMPS missing or failed: say so, go on
+                failed[key] = (f"{bed_name}/model {model}/{mode}/{w}: LAMMPS {key}: "
+                               f"{type(exc).__name__}: {str(exc)[:300]}")
+                notes.append(failed[key])
+                print(failed[key], file=sys.stderr)
+    g = best(ours)
+    row = {"bed": bed_name, "model": model, "mode": mode, "workers": w,
+           "particles": g["particles"], "steps": g["steps"], "granimpact": g["rate"],
+           "threads_used": g["threads"], "lammps": {}}
+    for key, runs in theirs.items():
+        if key in failed:
+            row["lammps"][key] = {"rate": math.nan, "error": failed[key]}
+        else:
+            r = best(runs)
+            row["lammps"][key] = {"rate": r["rate"], "style_used": r["style_used"],
+                                  "ratio": g["rate"] / r["rate"]}
+    return row
 
 
 def measure(a) -> dict:
@@ -135,28 +170,7 @@ def measure(a) -> dict:
             run_granimpact(cfg, bed, 1.0, 1, "shipped", a.snapshot_every)  # compile, warm up
             for mode in a.modes:
                 for w in a.workers:
-                    g = best_of(a.repeats, lambda: run_granimpact(
-                        cfg, bed, a.t_max, w, mode, a.snapshot_every))
-                    row = {"bed": bed_name, "model": model, "mode": mode, "workers": w,
-                           "particles": g["particles"], "steps": g["steps"],
-                           "granimpact": g["rate"], "threads_used": g["threads"], "lammps": {}}
-                    snap_steps = (int(round(a.snapshot_every / cfg.run.dt))
-                                  if mode == "shipped" else 0)
-                    for style, nb in LAMMPS_VARIANTS:
-                        if style not in a.styles or nb not in a.neighbor:
-                            continue
-                        key = f"{style} {nb}"
-                        try:
-                            r = best_of(a.repeats, lambda: run_lammps(
-                                cfg, bed, g["steps"], w, style, nb, snap_steps))
-                            row["lammps"][key] = {"rate": r["rate"], "style_used": r["style_used"],
-                                                  "ratio": g["rate"] / r["rate"]}
-                        except Exception as exc:  # LAMMPS missing or failed: say so, go on
-                            msg = f"{bed_name}/model {model}/{mode}/{w}: LAMMPS {key}: " \
-                                  f"{type(exc).__name__}: {str(exc)[:300]}"
-                            notes.append(msg)
-                            print(msg, file=sys.stderr)
-                            row["lammps"][key] = {"rate": math.nan, "error": msg}
+                    row = measure_row(a, cfg, bed, bed_name, model, mode, w, notes)
                     rows.append(row)
                     print(_line(row), file=sys.stderr)
     return {"rows": rows, "notes": notes, "t_max": a.t_max, "snapshot_every": a.snapshot_every,
@@ -214,7 +228,8 @@ def table(result: dict) -> str:
 def header(result: dict) -> str:
     return (f"Measured {result['date']} ({result['machine']}); million particle-steps per second, "
             f"t_max = {result['t_max']:g} tau_c after contact, v0 = 0.7, dt = 0.02; snapshots "
-            f"(shipped) every {result['snapshot_every']:g} tau_c; best of {result['repeats']}; "
+            f"(shipped) every {result['snapshot_every']:g} tau_c; best of {result['repeats']} "
+            "(the two codes' runs taking turns); "
             "in brackets granimpact / LAMMPS at the same number of workers."
             + (f" {result['label']}" if result.get("label") else ""))
 

@@ -181,10 +181,11 @@ def pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair, row
     between). ``m_eff``: each slot's reduced mass (`slot_tables`); ``tag``: the
     `contact.law_tag` of ``rows``' `contact.law_flags`.
 
-    One flat loop over the slots: rows of a few slots each cost a mispredicted loop exit
-    per body (a pass over the bodies doing their rows and then their sums in one go measured
-    1.1x slower). The slots with a shaped member (``shaped_slots``) have a loop of their
-    own: a call in the disk loop made it keep its array bounds on the stack. Indices are
+    One flat loop over the disk slots, in ``order`` (`disk_order`: the touching pairs first,
+    block by block): rows of a few slots each cost a mispredicted loop exit per body (a pass
+    over the bodies doing their rows and then their sums in one go measured 1.1x slower).
+    The slots with a shaped member (``shaped_slots``) have a loop of their own: a call in
+    the disk loop made it keep its array bounds on the stack. Indices are
     made unsigned before use, which spares numba's negative-index wraparound on each array
     read."""
     for k in nb.prange(order.shape[0]):
