@@ -32,7 +32,7 @@ import numpy as np
 
 from .contact import LAW_NO_SPRING, P_LEVER, WALL, contact_force, law_of
 from .contact_polygon import contact_velocity, pair_loads, polygon_contact
-from .neighbors import min_image
+from .neighbors import _within, min_image
 
 #: a grain centre inside the core (far past the health limit) is pushed out along n from here
 MIN_CORE_DISTANCE = 1e-9  # d
@@ -148,12 +148,7 @@ def disk_order(pos, radius, pi, pj, prow, width):
     for b in nb.prange(nblock):
         c = 0
         for p in range(b * ORDER_BLOCK, min(n, (b + 1) * ORDER_BLOCK)):
-            i = pi[p]
-            j = pj[p]
-            dx = min_image(pos[i, 0] - pos[j, 0], width)
-            dy = pos[i, 1] - pos[j, 1]
-            rsum = radius[i] + radius[j]
-            touch[p] = dx * dx + dy * dy < rsum * rsum
+            touch[p] = _within(pos, radius, pi[p], pj[p], width, 0.0)
             c += prow[p] < SHAPED
         count[b + 1] = c
     for b in range(nblock):

@@ -464,21 +464,17 @@ def _reverse(start, pj, n):
 
 
 @nb.njit(cache=True)
-def _grid(pos, radius, big_radius, skin, width, fast, shape_of):
-    """The cell grid of the disks no larger than ``big_radius`` and not ``fast``: (is_big,
-    small bodies, large bodies, cells along x, cells along y, cell size, lowest y, largest
+def _grid(pos, radius, is_big, skin, width):
+    """The cell grid of the bodies not ``is_big`` (those searched with the large skin):
+    (small bodies, large bodies, cells along x, cells along y, cell size, lowest y, largest
     radius of a small body). One pass instead of the numpy masks, index lists and reductions
     it replaces, which cost a rebuild about as much as the sort into cells."""
     n = pos.shape[0]
-    is_big = np.empty(n, np.bool_)
     nsmall = 0
     rmax = 0.0
     ymin = np.inf
     ymax = -np.inf
     for i in range(n):
-        # a shaped body of any size may turn as well as move before a rebuild: it takes the
-        # large skin (`NeighborSearch.large`), so it cannot be paired in the cells
-        is_big[i] = radius[i] > big_radius or fast[i] or shape_of[i] >= 0
         if not is_big[i]:
             nsmall += 1
             rmax = max(rmax, radius[i])
@@ -503,7 +499,7 @@ def _grid(pos, radius, big_radius, skin, width, fast, shape_of):
     if ncx < 3:  # the half stencil needs three distinct columns; else one column
         ncx = 1
     ncy = int((ymax - ymin) // cs) + 1
-    return is_big, small_idx, bigs, ncx, ncy, cs, ymin, rmax
+    return small_idx, bigs, ncx, ncy, cs, ymin, rmax
 
 
 @nb.njit(cache=True)
@@ -557,8 +553,10 @@ class NeighborSearch:
         n = state.n
         if fast is None:
             fast = np.zeros(n, np.bool_)
-        is_big, small_idx, bigs, ncx, ncy, cs, ymin, rmax = _grid(
-            pos, radius, self.big_radius, self.skin, width, fast, state.shape_id)
+        # one rule for the cells and for the list's displacement limits (``big``): a body
+        # that may move skin_big - skin/2 before a rebuild is never paired in the cells
+        is_big = self.large(state) | fast
+        small_idx, bigs, ncx, ncy, cs, ymin, rmax = _grid(pos, radius, is_big, self.skin, width)
         cell_start, items = _cell_sort(pos, small_idx, width, ncx, ncy, cs, ymin, ncx * ncy)
         t = state.shape_table()
         cells = _cell_pairs(pos, radius, kind, width, cell_start, items, ncx, ncy, self.skin)
@@ -582,4 +580,4 @@ class NeighborSearch:
         fpair = np.zeros((len(pj), 8))  # recomputed by the force pass before any use
         rstart, rev = _reverse(start, pj, n)
         return ContactList(start, pj, spring, fpair, rstart, rev, pos.copy(), builds,
-                           state.theta.copy(), self.large(state) | fast)
+                           state.theta.copy(), is_big)
