@@ -89,7 +89,7 @@ def test_frictionless_phases_do_not_depend_on_kt():
     np.testing.assert_array_equal(a.state.pos, b.state.pos)
     np.testing.assert_array_equal(a.state.vel, b.state.vel)
     np.testing.assert_array_equal(a.state.omega, b.state.omega)
-    assert np.count_nonzero(a.clist.spring) > 100 and not np.any(b.clist.spring)
+    assert np.count_nonzero(np.any(a.clist.spring, axis=1)) > 50 and not np.any(b.clist.spring)
 
 
 def test_compact_damping_step_below_stability_of_light_grains():

@@ -25,11 +25,11 @@ def test_springs_are_carried_by_pair_ids_when_a_body_is_appended():
     old = search.build(s)
     rng = np.random.default_rng(0)
     old.spring[:] = rng.normal(size=old.spring.shape)  # a distinct spring in every slot
-    before = pair_history(old)
+    before = pair_history(old, old.spring)
     s.append(pos=(6.0, s.pos[:, 1].max() + 0.5), vel=(0, 0), omega=0.0, radius=2.0, mass=16.0,
              kind=INTRUDER)
     new = search.build(s, old)
-    after = pair_history(new)
+    after = pair_history(new, new.spring)
     old_pairs = {(i, j): sp for i, j, sp in zip(before["i"], before["j"], before["spring"])}
     new_pairs = {(i, j): sp for i, j, sp in zip(after["i"], after["j"], after["spring"])}
     # every old pair keeps its spring bit for bit; pairs with the new body start at zero
@@ -45,14 +45,27 @@ def test_history_placed_into_a_fresh_list_and_bad_history_refused():
     search = NeighborSearch(0.3, 1.0, big_radius=1.5)
     a = search.build(s)
     a.spring[:] = np.arange(a.spring.size, dtype=float).reshape(a.spring.shape)
-    h = pair_history(a)
+    h = pair_history(a, a.spring)
     b = search.build(s)  # no history
-    assert place_history(b, h) == 0
+    vector = (np.zeros(b.n_pairs, bool), np.zeros((b.n_pairs, 2)))  # every slot a vector
+    assert place_history(b, h, *vector) == 0
     assert np.array_equal(a.spring, b.spring)
     far = {"i": np.array([0]), "j": np.array([s.n - 1]), "spring": np.ones((1, 2))}
-    assert place_history(b, far) == 1  # not neighbours: reported, not placed
+    assert place_history(b, far, *vector) == 1  # not neighbours: reported, not placed
     with pytest.raises(ValueError, match="i < j"):
-        place_history(b, {"i": np.array([3]), "j": np.array([2]), "spring": np.ones((1, 2))})
+        place_history(b, {"i": np.array([3]), "j": np.array([2]), "spring": np.ones((1, 2))},
+                      *vector)
+    # a slot that stores its spring along a tangent takes the vector's component along it:
+    # odd slots with t = (0.6, 0.8), whose component of (2k, 2k + 1) is 1.2 (2k) + 0.8 (2k + 1)
+    line = np.arange(b.n_pairs) % 2 == 1
+    tangent = np.zeros((b.n_pairs, 2))
+    tangent[line] = (0.6, 0.8)
+    c = search.build(s)
+    assert place_history(c, h, line, tangent) == 0
+    assert np.array_equal(c.spring[~line], a.spring[~line])
+    assert np.allclose(c.spring[line, 0], 0.6 * a.spring[line, 0] + 0.8 * a.spring[line, 1],
+                       rtol=1e-15)
+    assert not c.spring[line, 1].any()
 
 
 # -- bed files -------------------------------------------------------------------------------

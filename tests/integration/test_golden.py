@@ -8,7 +8,11 @@ over the pair slots, which changed the last bits of each force (the compiler's f
 multiply-adds are formed differently). The impacts of the old and the new engine started from
 the same bed agreed to 2.5e-13 d (model 1) and 2.1e-14 d (model 2) in the intruder's height
 over the 30 tau_c; the stored files differ more because the 300-grain bed itself is settled
-over some 50,000 steps, which turns round-off into a different packing.
+over some 50,000 steps, which turns round-off into a different packing. They were made again
+when the law's tangential part became a scalar along t (the ``rotate`` spring stored as its
+component along the tangent, the spring-free law's cap on one component): impacts of the two
+engines from the same bed agreed to 1.6e-13 d (model 1) and 3.6e-14 d (model 2) in the
+intruder's depth, and with the default conventions to 2.8e-13 d and 4.4e-14 d.
 """
 
 from __future__ import annotations

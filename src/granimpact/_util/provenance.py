@@ -16,7 +16,7 @@ from pathlib import Path
 from .._version import __version__
 
 #: Salt of the bed-cache key; increase by one when the engine's results change.
-ENGINE_VERSION = "2"
+ENGINE_VERSION = "3"
 
 _PACKAGE_DIR = Path(__file__).resolve().parent.parent
 

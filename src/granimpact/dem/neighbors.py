@@ -352,9 +352,10 @@ def _carry_springs(start, pj, ostart, oj, ospring):
 
 
 @nb.njit(cache=True)
-def _place(start, pj, spring, hi, hj, hs):
-    """Put the springs hs of the pairs (hi, hj), i < j, into their slots; returns how many
-    pairs had no slot (farther apart than the list's cut-off)."""
+def _place(start, pj, spring, hi, hj, hs, line, tangent):
+    """Put the spring vectors hs of the pairs (hi, hj), i < j, into their slots (a slot with
+    ``line`` set takes the vector's component along its ``tangent``); returns how many pairs
+    had no slot (farther apart than the list's cut-off)."""
     missing = 0
     for a in range(hi.shape[0]):
         i = hi[a]
@@ -362,8 +363,12 @@ def _place(start, pj, spring, hi, hj, hs):
         if i < start.shape[0] - 1:
             for p in range(start[i], start[i + 1]):
                 if pj[p] == hj[a]:
-                    spring[p, 0] = hs[a, 0]
-                    spring[p, 1] = hs[a, 1]
+                    if line[p]:
+                        spring[p, 0] = hs[a, 0] * tangent[p, 0] + hs[a, 1] * tangent[p, 1]
+                        spring[p, 1] = 0.0
+                    else:
+                        spring[p, 0] = hs[a, 0]
+                        spring[p, 1] = hs[a, 1]
                     found = True
                     break
         if not found:
@@ -378,12 +383,13 @@ def tile_order(pos: np.ndarray, tile: float = 32.0) -> np.ndarray:
 
 
 @nb.njit(parallel=True, cache=True)
-def carry_permuted(start, pj, perm, ostart, oj, ospring, ofpair, oepair):
+def carry_permuted(start, pj, perm, ostart, oj, ospring, ofpair, oepair, oline):
     """The springs, pair forces and elastic energies of a list built after the bodies were
     permuted (new body k was old body perm[k]), taken from the old list's slots. A pair whose
     members swapped order takes its force on the first member negated, its shaped-body
-    torques swapped and (a disk pair) its spring negated; a pair new to the list starts at
-    zero."""
+    torques swapped and (a disk pair whose spring is a vector) its spring negated; a spring
+    stored along the tangent (``oline``, per old slot) keeps its sign, as the spring and the
+    tangent both turn round. A pair new to the list starts at zero."""
     n = start.shape[0] - 1
     spring = np.zeros((pj.shape[0], 2))
     fpair = np.zeros((pj.shape[0], ofpair.shape[1]))
@@ -399,7 +405,7 @@ def carry_permuted(start, pj, perm, ostart, oj, ospring, ofpair, oepair):
             for q in range(ostart[a], ostart[a + 1]):
                 if oj[q] == b:
                     # a shaped pair's spring is in its grain-body frame, whatever the order
-                    ss = 1.0 if ofpair[q, 7] != 0.0 else sgn
+                    ss = 1.0 if ofpair[q, 7] != 0.0 or oline[q] else sgn
                     spring[p, 0] = ss * ospring[q, 0]
                     spring[p, 1] = ss * ospring[q, 1]
                     fpair[p, 0] = sgn * ofpair[q, 0]
@@ -426,17 +432,20 @@ def pair_index_span(clist: ContactList) -> float:
     return float(np.median(np.abs(clist.j.astype(np.int64) - clist.first())))
 
 
-def pair_history(clist: ContactList) -> dict:
+def pair_history(clist: ContactList, vectors: np.ndarray) -> dict:
     """The pairs with a nonzero tangential spring: {"i", "j" (int32, i < j), "spring" (P, 2),
-    in d}; the list-independent form of the contact history."""
-    keep = np.flatnonzero(np.any(clist.spring != 0.0, axis=1))
+    in d}, the list-independent form of the contact history; ``vectors``: the list's springs
+    as vectors (`Simulation.spring_vectors`)."""
+    keep = np.flatnonzero(np.any(vectors != 0.0, axis=1))
     return {"i": clist.first()[keep].astype(np.int32), "j": clist.j[keep].astype(np.int32),
-            "spring": clist.spring[keep].copy()}
+            "spring": vectors[keep].copy()}
 
 
-def place_history(clist: ContactList, history: dict) -> int:
-    """Set the springs of ``history`` (as from `pair_history`) in ``clist``; returns the
-    number of pairs that are no longer neighbours (their springs are dropped)."""
+def place_history(clist: ContactList, history: dict, line: np.ndarray,
+                  tangent: np.ndarray) -> int:
+    """Set the spring vectors of ``history`` (as from `pair_history`) in ``clist``, as their
+    component along ``tangent`` in the slots with ``line`` set (`kernels.slot_tangents`);
+    returns the number of pairs that are no longer neighbours (their springs are dropped)."""
     hi = np.ascontiguousarray(history["i"], dtype=np.int64)
     hj = np.ascontiguousarray(history["j"], dtype=np.int32)
     hs = np.ascontiguousarray(history["spring"], dtype=np.float64).reshape(-1, 2)
@@ -444,7 +453,7 @@ def place_history(clist: ContactList, history: dict) -> int:
         raise ValueError("contact history: i, j and spring must have the same length")
     if len(hi) and (np.any(hi >= hj) or hi.min() < 0):
         raise ValueError("contact history: pairs must have 0 <= i < j")
-    return int(_place(clist.start, clist.j, clist.spring, hi, hj, hs))
+    return int(_place(clist.start, clist.j, clist.spring, hi, hj, hs, line, tangent))
 
 
 @nb.njit(cache=True)

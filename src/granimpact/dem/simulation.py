@@ -18,13 +18,16 @@ from .._util.logs import compile_notice, compiled
 from ..errors import InputError, SimulationBlowup
 from . import kernels
 from ..kinds import GRAIN
-from .contact import LAW_NO_SPRING, ContactTable, law_flags, law_tag
+from .contact import LAW_NO_SPRING, P_ROTATE, ContactTable, law_flags, law_tag
 from .contact.timestep import check_timestep
 from .neighbors import (NeighborSearch, carry_permuted, pair_history, pair_index_span,
                         place_history, tile_order)
 from .state import State
 
 
+#: how a checkpoint's springs are stored: 1, every spring a vector; 2, a ``rotate`` spring as
+#: its component along the slot's tangent (`Simulation.spring_vectors`)
+SPRING_FORM = 2
 #: the memory order of the bodies is checked from this many bodies on: below it their data
 #: fits a core's cache and a random order costs nothing (0.97x measured at 6,200 bodies)
 ORDER_CHECK_BODIES = 20_000
@@ -140,7 +143,8 @@ class Simulation:
         if self._scattered(at_refresh=True):
             self._sort()
         if history is not None:
-            self.history_dropped = place_history(self.clist, self._memory_pairs(history))
+            self.history_dropped = place_history(self.clist, self._memory_pairs(history),
+                                                 self._line_slots(), self._tangents())
         # forces of the current state: springs must not advance (no time passes here)
         self._forces(want_energy=True, spring_dt=0.0)
         self._synced = False
@@ -194,7 +198,7 @@ class Simulation:
         new = self.search.build(s)
         new.spring, new.fpair, self.epair = carry_permuted(new.start, new.j, perm, old.start,
                                                            old.j, old.spring, old.fpair,
-                                                           self.epair)
+                                                           self.epair, self._line_slots())
         new.builds = old.builds + 1
         self._use_list(new)
         self.sorts += 1
@@ -302,10 +306,41 @@ class Simulation:
     def history(self) -> dict:
         """The contact history: pairs (i < j, body ids) with a nonzero tangential spring and
         their springs (d); give it to a later `Simulation` to continue with the same springs."""
-        h = pair_history(self.clist)
+        h = pair_history(self.clist, self.spring_vectors())
         if self.tag is None:
             return h
         return _ordered_pairs(self.tag[h["i"]], self.tag[h["j"]], h["spring"], self.state.shape_id)
+
+    def spring_vectors(self) -> np.ndarray:
+        """(n_pairs, 2) the tangential springs of the contact list's slots as vectors (d; a
+        disk pair's is the spring of its first member relative to its second). A ``rotate``
+        spring is stored as its component along the slot's tangent (`contact.tangential`),
+        which this multiplies out."""
+        vec = self.clist.spring.copy()
+        line = self._line_slots()
+        if line.any():
+            vec[line] = vec[line, :1] * self._tangents()[line]
+        return vec
+
+    def _line_slots(self) -> np.ndarray:
+        """Which slots store their spring as its component along the tangent (the rows of
+        the ``rotate`` carry)."""
+        row = np.where(self.prow >= kernels.SHAPED, self.prow - kernels.SHAPED, self.prow)
+        return self.table.rows[row, P_ROTATE] != 0.0
+
+    def _tangents(self) -> np.ndarray:
+        s = self._s
+        return kernels.slot_tangents(s.pos, s.radius, s.theta, self.pi, self.clist.j, self.prow,
+                                     s.width, *self._shape_args)
+
+    def _set_spring_vectors(self, vec: np.ndarray) -> None:
+        """Store the spring vectors ``vec`` of the slots in each slot's own form."""
+        line = self._line_slots()
+        spring = vec.copy()
+        if line.any():
+            spring[line, 0] = np.einsum("ij,ij->i", vec[line], self._tangents()[line])
+            spring[line, 1] = 0.0
+        self.clist.spring[...] = spring
 
     def constrain(self, index: int, fixed_x: bool = False, fixed_rotation: bool = False) -> None:
         """Hold body ``index``'s x velocity and/or angular velocity at their current values
@@ -323,12 +358,18 @@ class Simulation:
         (`contact.law_flags`; ``law``: their `contact.law_tag`, which selects the kernels'
         compiled variant). Made once per law rather than per step: an edit of
         ``table.params`` must not change what the flags say."""
+        # a change of the spring's carry changes the form its slots store it in
+        listed = getattr(self, "table", None) is not None and self.clist is not None
+        vec = self.spring_vectors() if listed else None
+        line = self._line_slots() if listed else None
         self.contact = contact
         self.table = ContactTable(contact)
         self._law_bits = law_flags(self.table.rows)
         self.law = law_tag(self._law_bits)
         if self._law_bits & LAW_NO_SPRING and self.clist is not None:
             self.clist.spring[...] = 0.0  # such a law neither reads nor writes them
+        elif listed and not np.array_equal(line, self._line_slots()):
+            self._set_spring_vectors(vec)
 
     # -- stepping -----------------------------------------------------------------------
     def run(self, nsteps: int, writers: Sequence = (), stops: Sequence = ()) -> str | None:
@@ -658,7 +699,8 @@ class Simulation:
                     continue
                 v = getattr(obj, f.name)
                 out[f.name] = v.copy() if isinstance(v, np.ndarray) else v
-        out.update(epair=self.epair.copy(), steps=self.steps, t_start=self.t_start)
+        out.update(epair=self.epair.copy(), steps=self.steps, t_start=self.t_start,
+                   spring_form=SPRING_FORM)
         if self.tag is not None:
             out.update(tag=self.tag.copy(), sorts=self.sorts)
         return out
@@ -696,6 +738,9 @@ class Simulation:
         self._use_list(ContactList(**{f.name: (np.array(arrays[f.name]) if f.name != "builds"
                                                else int(arrays[f.name]))
                                       for f in fields(ContactList)}))
+        if int(arrays.get("spring_form", 1)) < SPRING_FORM:
+            # an older checkpoint holds every spring as a vector
+            self._set_spring_vectors(self.clist.spring)
         self.epair = np.array(arrays["epair"])
         self.steps = int(arrays["steps"])
         self.t_start = float(arrays["t_start"])

@@ -13,7 +13,7 @@ from .damping import MODE_MASS_VELOCITY, normal_dashpot
 from .normal import power_spring
 from .table import (ETA_T_RATIO, P_ACTIVE, P_ALPHA, P_CLAMP, P_DAMP, P_K, P_KT, P_LEVER, P_MODE,
                     P_MU, P_ROTATE, P_SLIDE_DAMP)
-from .tangential import coulomb_cap, rotate_spring
+from .tangential import line_spring, plane_spring, sliding_force
 
 
 #: bits of ``law``: what holds for every row of the table, so the compiled law leaves the
@@ -72,7 +72,9 @@ def contact_force(dx, dy, ri, rj, vx, vy, wi, wj, m_eff, sx, sy, dt, prm, row, l
 
     dx, dy: r_i - r_j (minimum image, d); ri, rj: radii (d); vx, vy: v_i - v_j (d/tau_c); wi,
     wj: angular velocities (1/tau_c, counter-clockwise); m_eff: reduced mass (m; a fixed body
-    counts as infinite mass); (sx, sy): tangential spring (d); dt: time step (tau_c); prm, row:
+    counts as infinite mass); (sx, sy): tangential spring (d) as the slots store it: with the
+    ``rotate`` carry its component along t in sx (sy = 0), with ``project`` the vector (see
+    `tangential`); dt: time step (tau_c); prm, row:
     the flat parameter table (`table.ContactTable.rows`) and the pair's row in it. The
     parameters are read as scalars: a row view per pair would cost a reference count each.
     law: `LAW_*` bits true of every row (`law_flags`); the kernels pass it as a compile-time
@@ -99,8 +101,7 @@ def contact_force(dx, dy, ri, rj, vx, vy, wi, wj, m_eff, sx, sy, dt, prm, row, l
     cvx = vx + rw * ny
     cvy = vy - rw * nx
     vn = cvx * nx + cvy * ny
-    vtx = cvx - vn * nx
-    vty = cvy - vn * ny
+    vt = cvy * nx - cvx * ny  # along t = (-n_y, n_x)
     if law & LAW_LINEAR_MV:
         fel = k * x
         energy = 0.5 * k * x * x
@@ -115,30 +116,22 @@ def contact_force(dx, dy, ri, rj, vx, vy, wi, wj, m_eff, sx, sy, dt, prm, row, l
         fn = 0.0  # no attractive dashpot, here and in the Coulomb cap
     eta_t = ETA_T_RATIO * eta
     fcap = prm[row, P_MU] * abs(fn)
-    if law & LAW_NO_SPRING:
-        # the sliding law without a spring: the trial force is the dashpot alone
-        ftx, fty, sx, sy = coulomb_cap(-eta_t * vtx, -eta_t * vty, 0.0, 0.0, vtx, vty, 0.0,
-                                       eta_t, fcap, False)
+    kt = 0.0 if law & LAW_NO_SPRING else prm[row, P_KT] * xa1
+    if kt == 0.0:
+        ft = sliding_force(vt, eta_t, fcap)  # the trial force is the dashpot alone
+        sx = 0.0
+        sy = 0.0
+    elif prm[row, P_ROTATE] != 0.0:
+        ft, sx = line_spring(sx, vt, dt, kt, eta_t, fcap, prm[row, P_SLIDE_DAMP] != 0.0)
+        sy = 0.0
+        energy += 0.5 * kt * sx * sx
     else:
-        kt = prm[row, P_KT] * xa1
-        if prm[row, P_ROTATE] != 0.0:
-            sx, sy = rotate_spring(sx, sy, nx, ny, kt, fcap)
-        # project onto the tangent plane (after a rotation only round-off is left), advance
-        sn = sx * nx + sy * ny
-        sx = sx - sn * nx + vtx * dt
-        sy = sy - sn * ny + vty * dt
-        ftx = -kt * sx - eta_t * vtx
-        fty = -kt * sy - eta_t * vty
-        ftx, fty, sx, sy = coulomb_cap(ftx, fty, sx, sy, vtx, vty, kt, eta_t, fcap,
-                                       prm[row, P_SLIDE_DAMP] != 0.0)
-        if kt > 0.0:
-            energy += 0.5 * kt * (sx * sx + sy * sy)
-        else:
-            sx = 0.0
-            sy = 0.0
-    ft = -ftx * ny + fty * nx
+        ftx, fty, sx, sy = plane_spring(sx, sy, nx, ny, cvx - vn * nx, cvy - vn * ny, dt, kt,
+                                        eta_t, fcap, prm[row, P_SLIDE_DAMP] != 0.0)
+        energy += 0.5 * kt * (sx * sx + sy * sy)
+        ft = -ftx * ny + fty * nx
     if law & LAW_CONTACT_LEVER or prm[row, P_LEVER] != 0.0:
         tq_shift = 0.5 * x * ft
     else:
         tq_shift = 0.0
-    return True, fn * nx + ftx, fn * ny + fty, fn, ft, sx, sy, energy, tq_shift
+    return True, fn * nx - ft * ny, fn * ny + ft * nx, fn, ft, sx, sy, energy, tq_shift
