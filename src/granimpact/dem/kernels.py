@@ -164,38 +164,6 @@ def disk_order(pos, radius, pi, pj, prow, width):
     return order
 
 
-@nb.njit(parallel=True, cache=True)
-def slot_tangents(pos, radius, theta, pi, pj, prow, width, shape_of, vstart, verts, normals,
-                  rounding):
-    """The tangent t = (-n_y, n_x) of every pair slot's normal n as the force pass takes it:
-    a disk pair's from its second member to its first, a pair with a shaped body's from the
-    body to the grain (0 for two shaped bodies, which do not interact). A ``rotate`` spring
-    is stored as its component along this t (`contact.tangential`)."""
-    t = np.zeros((pj.shape[0], 2))
-    for p in nb.prange(pj.shape[0]):
-        i = pi[p]
-        j = pj[p]
-        if prow[p] >= SHAPED:
-            g, b = (i, j) if shape_of[i] < 0 else (j, i)
-            if shape_of[g] >= 0:
-                continue
-            geo = shaped_geometry(g, b, pos, radius, theta, shape_of, vstart, verts, normals,
-                                  rounding, width, 0.0)
-            nx = geo[2]
-            ny = geo[3]
-        else:
-            dx = min_image(pos[i, 0] - pos[j, 0], width)
-            dy = pos[i, 1] - pos[j, 1]
-            r = math.sqrt(dx * dx + dy * dy)
-            if r == 0.0:
-                continue
-            nx = dx / r
-            ny = dy / r
-        t[p, 0] = -ny
-        t[p, 1] = nx
-    return t
-
-
 @nb.njit(parallel=True, cache=True, fastmath={"contract"})
 def pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair, rows,
                 width, dt, want_energy, theta, shape_of, vstart, verts, normals, rounding,

@@ -444,7 +444,7 @@ def pair_history(clist: ContactList, vectors: np.ndarray) -> dict:
 def place_history(clist: ContactList, history: dict, line: np.ndarray,
                   tangent: np.ndarray) -> int:
     """Set the spring vectors of ``history`` (as from `pair_history`) in ``clist``, as their
-    component along ``tangent`` in the slots with ``line`` set (`kernels.slot_tangents`);
+    component along ``tangent`` in the slots with ``line`` set (`Simulation._tangents`);
     returns the number of pairs that are no longer neighbours (their springs are dropped)."""
     hi = np.ascontiguousarray(history["i"], dtype=np.int64)
     hj = np.ascontiguousarray(history["j"], dtype=np.int32)

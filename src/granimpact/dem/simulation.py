@@ -316,8 +316,10 @@ class Simulation:
         disk pair's is the spring of its first member relative to its second). A ``rotate``
         spring is stored as its component along the slot's tangent (`contact.tangential`),
         which this multiplies out."""
+        return self._spring_vectors(self._line_slots())
+
+    def _spring_vectors(self, line: np.ndarray) -> np.ndarray:
         vec = self.clist.spring.copy()
-        line = self._line_slots()
         if line.any():
             vec[line] = vec[line, :1] * self._tangents()[line]
         return vec
@@ -329,9 +331,35 @@ class Simulation:
         return self.table.rows[row, P_ROTATE] != 0.0
 
     def _tangents(self) -> np.ndarray:
+        """The tangent t = (-n_y, n_x) of each slot's normal as the force pass takes it: a
+        disk pair's from its second member to its first, a pair with a shaped body's from
+        the body to the grain (0 for two shaped bodies, which do not interact)."""
         s = self._s
-        return kernels.slot_tangents(s.pos, s.radius, s.theta, self.pi, self.clist.j, self.prow,
-                                     s.width, *self._shape_args)
+        n, _, k, _ = self._pair_geometry(self.pi, self.clist.j)
+        n[k] *= np.where(s.shape_id[self.pi[k]] >= 0, -1.0, 1.0)[:, None]
+        n[~np.isfinite(n)] = 0.0  # two disks at one point: no direction (and no spring)
+        return np.column_stack([-n[:, 1], n[:, 0]])
+
+    def _pair_geometry(self, i: np.ndarray, j: np.ndarray) -> tuple:
+        """Of the pairs (i[m], j[m]) (memory positions): the unit normal from j to i, the
+        overlap (d), the indices k of the pairs with a shaped body and their
+        `kernels.shaped_pairs_geometry` rows, from which those pairs take both."""
+        s = self._s
+        d = s.pos[i] - s.pos[j]
+        d[:, 0] -= s.width * np.round(d[:, 0] / s.width)
+        r = np.hypot(d[:, 0], d[:, 1])
+        x = s.radius[i] + s.radius[j] - r
+        k = np.flatnonzero((s.shape_id[i] >= 0) | (s.shape_id[j] >= 0))
+        geo = None
+        if k.size:
+            geo = kernels.shaped_pairs_geometry(i[k], j[k], s.pos, s.radius, s.theta, s.width,
+                                                *self._shape_args)
+            x[k] = geo[:, 0]
+            # n from j to i: the polygon's normal points to the grain
+            sgn = np.where(s.shape_id[i[k]] >= 0, -1.0, 1.0)
+            d[k] = sgn[:, None] * geo[:, 1:3]
+            r[k] = 1.0
+        return d / r[:, None], x, k, geo
 
     def _set_spring_vectors(self, vec: np.ndarray) -> None:
         """Store the spring vectors ``vec`` of the slots in each slot's own form."""
@@ -359,17 +387,15 @@ class Simulation:
         compiled variant). Made once per law rather than per step: an edit of
         ``table.params`` must not change what the flags say."""
         # a change of the spring's carry changes the form its slots store it in
-        listed = getattr(self, "table", None) is not None and self.clist is not None
-        vec = self.spring_vectors() if listed else None
-        line = self._line_slots() if listed else None
+        line = self._line_slots() if self.clist is not None else None
         self.contact = contact
         self.table = ContactTable(contact)
         self._law_bits = law_flags(self.table.rows)
         self.law = law_tag(self._law_bits)
         if self._law_bits & LAW_NO_SPRING and self.clist is not None:
             self.clist.spring[...] = 0.0  # such a law neither reads nor writes them
-        elif listed and not np.array_equal(line, self._line_slots()):
-            self._set_spring_vectors(vec)
+        elif line is not None and not np.array_equal(line, self._line_slots()):
+            self._set_spring_vectors(self._spring_vectors(line))
 
     # -- stepping -----------------------------------------------------------------------
     def run(self, nsteps: int, writers: Sequence = (), stops: Sequence = ()) -> str | None:
@@ -600,31 +626,16 @@ class Simulation:
         s, c = self._s, self.clist
         i = c.first()
         j = c.j.astype(np.int64)
-        d = s.pos[i] - s.pos[j]
-        d[:, 0] -= s.width * np.round(d[:, 0] / s.width)
-        r = np.hypot(d[:, 0], d[:, 1])
-        x = s.radius[i] + s.radius[j] - r
-        shaped = (s.shape_id[i] >= 0) | (s.shape_id[j] >= 0)
+        n, x, k, geo = self._pair_geometry(i, j)
         feature = np.full(len(i), -1, np.int64)
-        cpt = None
-        if shaped.any():
-            k = np.flatnonzero(shaped)
-            geo = kernels.shaped_pairs_geometry(i[k], j[k], s.pos, s.radius, s.theta, s.width,
-                                                *self._shape_args)
-            x[k] = geo[:, 0]
-            # n from j to i: the polygon's normal points to the grain
-            sgn = np.where(s.shape_id[i[k]] >= 0, -1.0, 1.0)
-            d[k] = sgn[:, None] * geo[:, 1:3]
-            r[k] = 1.0
-            cpt_k = geo[:, 3:5]
-            feature[k] = geo[:, 5].astype(np.int64)
         on = x > 0
-        if shaped.any():
-            on &= ~shaped | (c.fpair[:, 7] != 0.0)  # a shaped pair touches when it has a force
-        n = d / r[:, None]
         cpt = s.pos[i] - (s.radius[i] - 0.5 * x)[:, None] * n
-        if shaped.any():
-            cpt[k] = cpt_k
+        if k.size:
+            feature[k] = geo[:, 5].astype(np.int64)
+            shaped = np.zeros(len(i), bool)
+            shaped[k] = True
+            on &= ~shaped | (c.fpair[:, 7] != 0.0)  # a shaped pair touches when it has a force
+            cpt[k] = geo[:, 3:5]
         sid = np.maximum(np.where(s.shape_id[i] >= 0, s.shape_id[i], s.shape_id[j]), 0)
         vst = s.shape_table().vstart
         region = np.where(feature >= 0, self.region_of[np.clip(2 * vst[sid] + feature, 0,
