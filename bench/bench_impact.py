@@ -7,8 +7,9 @@ only, k_t = 0) and each way of running it:
 * ``kernel``: the intruder recorded every step (with the energies), no snapshots;
 * ``shipped``: as `granimpact impact` runs by default: a run file with snapshots every
   ``--snapshot-every`` tau_c (all bodies and contacts) and checkpoints; LAMMPS writes the same
-  content at the same interval (``dump custom`` of the atoms, ``compute pair/local`` +
-  ``dump local`` of the contacts and their forces),
+  content on the same steps (``dump custom`` of the atoms, ``compute pair/local`` +
+  ``dump local`` of the contacts and their forces: the launch state, every interval from the
+  launch and the final state, all inside its timed loop),
 
 granimpact runs on 1 and 2 numba threads and LAMMPS on 1 and 2 MPI ranks with
 ``pair_style granular`` and ``gran/hooke(/history)``, ``neighbor bin`` and ``multi``, from the

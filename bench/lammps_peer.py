@@ -206,15 +206,26 @@ def _pair_lines(contact: dict, pair_style: str) -> tuple[list[str], str]:
     raise ValueError(f"unknown pair_style {pair_style!r}")
 
 
-def _snapshot_lines(every: int) -> list[str]:
-    """Periodic dumps of the bodies and of the contacts with their forces (none for 0)."""
+def _snapshot_lines(every: int, first: int, steps: int) -> list[str]:
+    """Dumps of the bodies and of the contacts with their forces (none for ``every`` 0) on
+    the steps of the timed run (after step ``first``, ``steps`` long) on which granimpact
+    takes its snapshots: the launch state (here the run's first step), every ``every`` steps
+    from the launch, and the final state. A plain ``dump ... every`` would write the launch
+    dump in the run's setup, outside the loop time, and no final one: fewer snapshots timed
+    than granimpact's. ``dump_modify every v_`` takes the next dump step from a variable."""
     if every <= 0:
         return []
+    a, e = first + 1, first + steps
     return [
         "compute cpl all pair/local dist fx fy",
         "compute ppl all property/local patom1 patom2",
+        f'variable dper equal "stride({first + every},{e},{every})"',
+        f'variable dnext equal "ternary(step<{a},{a},ternary(v_dper<{e},v_dper,'
+        f'ternary(step<{e},{e},{e + every})))"',
         f"dump snap all custom {every} snap.*.txt id type x y vx vy omegaz fx fy",
         f"dump cont all local {every} contacts.*.txt c_ppl[1] c_ppl[2] c_cpl[1] c_cpl[2] c_cpl[3]",
+        "dump_modify snap every v_dnext",
+        "dump_modify cont every v_dnext",
     ]
 
 
@@ -251,7 +262,9 @@ def run_lammps_impact(pos, radius, mass, kind, width, y_top, intruder, contact, 
     snapshot_every : every this many steps (0: never) a snapshot as granimpact's: ``dump custom``
         of every atom's id, type, x, y, vx, vy, omegaz, fx, fy, and ``compute pair/local`` (with
         ``property/local`` for the atom ids) through ``dump local`` of every contact's ids,
-        distance and force (text files in the work folder).
+        distance and force (text files in the work folder); like granimpact's, the snapshots
+        of the timed run are its first step (the launch), every ``snapshot_every`` steps from
+        there and its last step, all inside the timed loop (`_snapshot_lines`).
 
     Returns
     -------
@@ -319,9 +332,9 @@ def run_lammps_impact(pos, radius, mass, kind, width, y_top, intruder, contact, 
             "fix e2d all enforce2d",
             f"variable yi equal y[{nid}]", f"variable vyi equal vy[{nid}]",
             f'fix rec all print {record_every} "${{yi}} ${{vyi}}" file intruder.txt screen no',
-            *_snapshot_lines(int(snapshot_every)),
             "thermo_style custom step atoms ke v_yi cpu", "thermo 1000",
             f"run {int(warmup)}",
+            *_snapshot_lines(int(snapshot_every), int(warmup), int(steps)),
             f"run {int(steps)}",
             'print "INTRUDER_Y ${yi}"', 'print "INTRUDER_VY ${vyi}"',
         ]

@@ -173,3 +173,42 @@ def test_exact_pair_damping_gives_every_pair_its_restitution():
     paper = {r["case"]: r["restitution"] for r in pair_survey(ContactConfig(), dt=0.001)}
     assert paper["grain-grain smallest"] > 0.55 and paper["grain-grain largest"] < 0.44
     assert paper["grain-intruder"] < 0.37 and paper["grain-wall"] < 0.01
+
+
+@pytest.mark.parametrize("angle", [0.0, 90.0, 45.0, 150.0])
+def test_contacts_and_stress_of_a_squeezed_row(angle):
+    # three grains of radius r at rest in a straight row along n = (cos a, sin a), each pair
+    # overlapping by x: every contact carries the spring force F = k x along n (no velocity,
+    # so no damping and no tangential force), at the middle of the overlap; the middle grain
+    # feels F from each side at the lever b = r - x/2, so its Love-Weber stress is
+    # 2 b F n n^T / (pi r^2) (compression positive) and its load 2 F; the outer grains' are
+    # half of that
+    r, x = 0.5, 0.01
+    a = math.radians(angle)
+    n = np.array([math.cos(a), math.sin(a)])
+    c = ContactConfig()
+    centre = np.array([50.0, 50.0])
+    pos = [centre + k * (2 * r - x) * n for k in (-1, 0, 1)]
+    s = State(pos=pos, vel=np.zeros((3, 2)), omega=np.zeros(3), radius=[r] * 3,
+              mass=[1.0] * 3, kind=[GRAIN] * 3, width=WIDTH)
+    sim = Simulation(s, c, dt=0.005, gravity=0.0, skin=0.2, threads=1)
+    ct = sim.contacts()  # the forces of the initial state, at rest
+    F = c.stiffness * x
+    assert sorted(zip(ct["i"].tolist(), ct["j"].tolist())) == [(0, 1), (1, 2)]
+    # at rest the law is the bare spring: round-off only
+    np.testing.assert_allclose(ct["fn"], F, rtol=1e-9)
+    np.testing.assert_allclose(np.abs(ct["ft"]), 0.0, atol=1e-12)
+    # normal from j to i: from the later grain of the row to the earlier one, -n
+    np.testing.assert_allclose(np.column_stack([ct["nx"], ct["ny"]]), [-n, -n], atol=1e-9)
+    # positions near 50 d carry ~1e-14 d of round-off, the overlap 1e-12 of itself
+    np.testing.assert_allclose(ct["overlap"], x, rtol=1e-9)
+    mid = [centre + h * (2 * r - x) * n for h in (-0.5, 0.5)]  # the middles of the overlaps
+    np.testing.assert_allclose(np.column_stack([ct["cx"], ct["cy"]]), mid, atol=1e-12)
+    load, stress = sim.body_loads(ct)
+    np.testing.assert_allclose(load, [F, 2 * F, F], rtol=1e-9)
+    nn = np.array([n[0] * n[0], n[1] * n[1], n[0] * n[1]])
+    want = 2 * (r - x / 2) * F / (math.pi * r * r) * nn
+    scale = np.abs(want).max()
+    np.testing.assert_allclose(stress[1], want, rtol=1e-9, atol=1e-12 * scale)
+    np.testing.assert_allclose(stress[0], want / 2, rtol=1e-9, atol=1e-12 * scale)
+    np.testing.assert_allclose(stress[2], want / 2, rtol=1e-9, atol=1e-12 * scale)

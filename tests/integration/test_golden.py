@@ -12,7 +12,11 @@ over some 50,000 steps, which turns round-off into a different packing. They wer
 when the law's tangential part became a scalar along t (the ``rotate`` spring stored as its
 component along the tangent, the spring-free law's cap on one component): impacts of the two
 engines from the same bed agreed to 1.6e-13 d (model 1) and 3.6e-14 d (model 2) in the
-intruder's depth, and with the default conventions to 2.8e-13 d and 4.4e-14 d.
+intruder's depth, and with the default conventions to 2.8e-13 d and 4.4e-14 d. They were made
+again when more of the fastest grains were searched with the large skin (256 rather than 64):
+every dataset stayed the same to the bit except the elastic energy e_el and e_diss, which
+moved by at most 4.4e-16 and 8.9e-16 (of up to 3.5), as the extra listed pairs, each adding an
+exact 0, move other pairs between the lanes of the energy sum.
 """
 
 from __future__ import annotations

@@ -486,6 +486,111 @@ def shaped_pairs_geometry(pi, pj, pos, radius, theta, width, shape_of, vstart, v
     return out
 
 
+#: columns of `touching_contacts`' float output
+(TC_FN, TC_FT, TC_NX, TC_NY, TC_CX, TC_CY, TC_OVERLAP, TC_FX, TC_FY) = range(9)
+
+
+@nb.njit(cache=True)
+def touching_contacts(start, pj, pos, radius, width, shape_of, fpair, kslot, geo, vstart,
+                      region_of):
+    """The touching pairs of the contact list in slot order (`Simulation.contacts`): slots
+    (int64), their members i, j, feature and region ids (int64, -1 for disk pairs) and the
+    `TC_*` columns: forces from ``fpair``, the unit normal from j to i, the contact point
+    (x wrapped into the box) and the overlap. The slots ``kslot`` (increasing) have a shaped
+    member, with their `shaped_pairs_geometry` rows ``geo``; a shaped pair touches when it
+    has a force. One pass in place of the numpy version's gathers and masks over all
+    slots, with the same operations on each number (the same bits)."""
+    n = start.shape[0] - 1
+    npair = pj.shape[0]
+    slot = np.empty(npair, np.int64)
+    ids = np.empty((npair, 4), np.int64)
+    val = np.empty((npair, 9))
+    m = 0
+    q = 0
+    for a in range(n):
+        for p in range(start[a], start[a + 1]):
+            b = pj[p]
+            feat = -1
+            region = -1
+            if q < kslot.shape[0] and kslot[q] == p:
+                x = geo[q, 0]
+                sgn = -1.0 if shape_of[a] >= 0 else 1.0  # geo's normal points to the grain
+                nx = sgn * geo[q, 1]
+                ny = sgn * geo[q, 2]
+                cx = geo[q, 3]
+                cy = geo[q, 4]
+                feat = np.int64(geo[q, 5])
+                on = x > 0 and fpair[p, 7] != 0.0
+                if feat >= 0:
+                    sid = shape_of[a] if shape_of[a] >= 0 else shape_of[b]
+                    sid = max(sid, 0)
+                    region = region_of[min(max(2 * vstart[sid] + feat, 0),
+                                           region_of.shape[0] - 1)]
+                q += 1
+            else:
+                dx = pos[a, 0] - pos[b, 0]
+                dx -= width * np.rint(dx / width)
+                dy = pos[a, 1] - pos[b, 1]
+                r = math.hypot(dx, dy)
+                x = radius[a] + radius[b] - r
+                nx = dx / r
+                ny = dy / r
+                lever = radius[a] - 0.5 * x
+                cx = pos[a, 0] - lever * nx
+                cy = pos[a, 1] - lever * ny
+                on = x > 0
+            if not on:
+                continue
+            slot[m] = p
+            ids[m, 0] = a
+            ids[m, 1] = b
+            ids[m, 2] = feat
+            ids[m, 3] = region
+            val[m, TC_FN] = fpair[p, 2]
+            val[m, TC_FT] = fpair[p, 3]
+            val[m, TC_NX] = nx
+            val[m, TC_NY] = ny
+            val[m, TC_CX] = cx % width
+            val[m, TC_CY] = cy
+            val[m, TC_OVERLAP] = x
+            val[m, TC_FX] = fpair[p, 0]
+            val[m, TC_FY] = fpair[p, 1]
+            m += 1
+    return slot[:m], ids[:m], val[:m]
+
+
+@nb.njit(cache=True)
+def contact_loads(i, j, fx, fy, nx, ny, overlap, radius):
+    """Per body: the sum of its contacts' force magnitudes and the Love-Weber stress
+    [sxx, syy, sxy] (compression positive, force/length) over the disk area, the contacts
+    (i, j; the force fx, fy on i, the normal from j to i) added in order, first to each i
+    and then to each j (`Simulation.body_loads`)."""
+    nb_ = radius.shape[0]
+    load = np.zeros(nb_)
+    sig = np.zeros((nb_, 3))
+    for side in range(2):
+        for m in range(i.shape[0]):
+            body = i[m] if side == 0 else j[m]
+            load[body] += math.hypot(fx[m], fy[m])
+    for side in range(2):
+        sign = -1.0 if side == 0 else 1.0
+        for m in range(i.shape[0]):
+            body = i[m] if side == 0 else j[m]
+            t = sign * (radius[body] - 0.5 * overlap[m])
+            b0 = t * nx[m]  # centre -> contact
+            b1 = t * ny[m]
+            f0 = -sign * fx[m]  # force on this body: +f on i, -f on j
+            f1 = -sign * fy[m]
+            sig[body, 0] += -b0 * f0
+            sig[body, 1] += -b1 * f1
+            sig[body, 2] += -0.5 * (b0 * f1 + b1 * f0)
+    for body in range(nb_):
+        area = np.pi * (radius[body] * radius[body])
+        for c in range(3):
+            sig[body, c] /= area
+    return load, sig
+
+
 @nb.njit(cache=True)
 def region_forces(b, start, rstart, rev, fpair, feature_region, n_regions):
     """Contact force on shaped body b summed by the region of each contact's feature."""
@@ -566,10 +671,12 @@ def energy_sums(terms, epair, start):
     """The energies from the per-body terms (`_energy_terms`; a wall particle's are 0:
     the callers allocate ``terms`` zeroed and skip the walls) and the pair energies, summed
     in blocks of `ENERGY_BLOCK` bodies (see there), a pair's with its first member (row
-    ``start``): a pair slot that does not touch adds an exact 0, so the sums do not depend
-    on which such slots the contact list holds. Within a block the sums run in four
-    interleaved lanes (bodies and slots by their position mod 4): one chain of additions
-    would wait on each addition's latency, and the energies took a tenth of a step."""
+    ``start``). Within a block the sums run in four interleaved lanes (bodies and slots by
+    their position mod 4): one chain of additions would wait on each addition's latency, and
+    the energies took a tenth of a step. A pair slot that does not touch adds an exact 0,
+    but it moves the slots after it to other lanes: another list of the same contacts (a
+    different skin, more grains searched apart) can change the last bit of the elastic
+    energy, never the trajectory."""
     n = terms.shape[1]
     nblock = (n + ENERGY_BLOCK - 1) // ENERGY_BLOCK
     part = np.zeros((nblock, 3))

@@ -43,9 +43,11 @@ ORDER_CHECK_BUILDS = 20
 #: (skin/2) within FAST_STEPS steps at their present speed are searched with the large skin
 #: (`NeighborSearch`): in an impact a few ejecta, not the bed, set how often the list is
 #: rebuilt. On the default bed at v0 = 0.7 (model 2, 100 tau_c, 5,004 steps): 218 rebuilds
-#: with none searched apart, 108 with 16, 77 with 64. The results do not change (a listed
-#: pair that does not touch adds an exact 0).
-FAST_GRAINS = 64
+#: with none searched apart, 108 with 16, 77 with 64, 64 with 256 (62 with 512); on the
+#: 40,200-grain bed (30 tau_c) 36 with 64 and 27 with 256, for 1 % more pair slots. The
+#: trajectories do not change (a listed pair that does not touch adds an exact 0); the
+#: elastic energy's last bit may (`kernels.energy_sums`).
+FAST_GRAINS = 256
 FAST_STEPS = 100
 #: ``reorder``: "auto" re-sorts scattered bodies from ORDER_CHECK_BODIES on, "on" at any size,
 #: "off" keeps the order given (and warns when it is scattered)
@@ -624,29 +626,21 @@ class Simulation:
         overlap) from the polygon distance; ``feature`` is its feature id (-1 for disk pairs)
         and ``region`` the region index of that feature (-1 for disk pairs)."""
         s, c = self._s, self.clist
-        i = c.first()
-        j = c.j.astype(np.int64)
-        n, x, k, geo = self._pair_geometry(i, j)
-        feature = np.full(len(i), -1, np.int64)
-        on = x > 0
-        cpt = s.pos[i] - (s.radius[i] - 0.5 * x)[:, None] * n
+        k = np.zeros(0, np.int64)  # the slots with a shaped member
+        if (s.shape_id >= 0).any():
+            k = np.flatnonzero((s.shape_id[self.pi] >= 0) | (s.shape_id[c.j] >= 0))
+        geo = np.zeros((0, 6))
         if k.size:
-            feature[k] = geo[:, 5].astype(np.int64)
-            shaped = np.zeros(len(i), bool)
-            shaped[k] = True
-            on &= ~shaped | (c.fpair[:, 7] != 0.0)  # a shaped pair touches when it has a force
-            cpt[k] = geo[:, 3:5]
-        sid = np.maximum(np.where(s.shape_id[i] >= 0, s.shape_id[i], s.shape_id[j]), 0)
-        vst = s.shape_table().vstart
-        region = np.where(feature >= 0, self.region_of[np.clip(2 * vst[sid] + feature, 0,
-                                                              len(self.region_of) - 1)], -1)
-        i, j, n, cpt, x, feature, region = (a[on] for a in (i, j, n, cpt, x, feature, region))
-        cpt[:, 0] %= s.width
-        fp = c.fpair[on]
-        out = {"i": i.astype(np.int32), "j": j.astype(np.int32), "fn": fp[:, 2], "ft": fp[:, 3],
-               "nx": n[:, 0], "ny": n[:, 1], "cx": cpt[:, 0], "cy": cpt[:, 1],
-               "overlap": x, "fx": fp[:, 0], "fy": fp[:, 1], "feature": feature,
-               "region": region}
+            geo = kernels.shaped_pairs_geometry(self.pi[k], c.j[k], s.pos, s.radius, s.theta,
+                                                s.width, *self._shape_args)
+        _, ids, v = kernels.touching_contacts(c.start, c.j, s.pos, s.radius, s.width,
+                                              s.shape_id, c.fpair, k, geo,
+                                              s.shape_table().vstart, self.region_of)
+        out = {"i": ids[:, 0].astype(np.int32), "j": ids[:, 1].astype(np.int32),
+               "fn": v[:, kernels.TC_FN], "ft": v[:, kernels.TC_FT], "nx": v[:, kernels.TC_NX],
+               "ny": v[:, kernels.TC_NY], "cx": v[:, kernels.TC_CX], "cy": v[:, kernels.TC_CY],
+               "overlap": v[:, kernels.TC_OVERLAP], "fx": v[:, kernels.TC_FX],
+               "fy": v[:, kernels.TC_FY], "feature": ids[:, 2], "region": ids[:, 3]}
         return out if self.tag is None else _id_contacts(out, self.tag)
 
     def region_forces(self, index: int) -> np.ndarray:
@@ -667,26 +661,11 @@ class Simulation:
         [sxx, syy, sxy] (compression positive, force/length) over the disk area."""
         s = self.state
         ct = contacts if contacts is not None else self.contacts()
-        i, j = ct["i"], ct["j"]
-        fmag = np.hypot(ct["fx"], ct["fy"])
-        # bincount adds in input order from 0, as np.add.at over i and then j would, so the
-        # sums keep their bits; it is many times faster
-        both = np.concatenate([i, j]).astype(np.int64)
-        load = np.bincount(both, weights=np.concatenate([fmag, fmag]), minlength=s.n)
-        sig = np.zeros((s.n, 3))
-        n = np.stack([ct["nx"], ct["ny"]], axis=1)
-        f = np.stack([ct["fx"], ct["fy"]], axis=1)
-        comps = [[], [], []]
-        for idx, sign in ((i, -1.0), (j, 1.0)):
-            b = sign * (s.radius[idx] - 0.5 * ct["overlap"])[:, None] * n  # centre -> contact
-            fb = -sign * f  # force on this body: +f on i, -f on j
-            comps[0].append(-b[:, 0] * fb[:, 0])
-            comps[1].append(-b[:, 1] * fb[:, 1])
-            comps[2].append(-0.5 * (b[:, 0] * fb[:, 1] + b[:, 1] * fb[:, 0]))
-        for c in range(3):
-            sig[:, c] = np.bincount(both, weights=np.concatenate(comps[c]), minlength=s.n)
-        sig /= (np.pi * s.radius**2)[:, None]
-        return load, sig
+        as_f = lambda name: np.asarray(ct[name], dtype=np.float64)  # noqa: E731
+        return kernels.contact_loads(np.ascontiguousarray(ct["i"], dtype=np.int64),
+                                     np.ascontiguousarray(ct["j"], dtype=np.int64), as_f("fx"),
+                                     as_f("fy"), as_f("nx"), as_f("ny"), as_f("overlap"),
+                                     s.radius)
 
     def pair_forces(self) -> np.ndarray:
         """(n_pairs, 4) forces of the candidate pairs of the current step, one row per pair of

@@ -13,8 +13,8 @@ Layout (documented in docs/runfile.md):
     /checkpoint           (only in checkpoint files) full state + contact list
 
 Series and body arrays are chunked and gzip-compressed; snapshot arrays are stored
-uncompressed with a Fletcher-32 checksum (gzip saved about 15 % of their size at three times
-the write time); dataset timestamps are off so that the same run gives
+uncompressed, one chunk each, with a Fletcher-32 checksum (gzip saved about 15 % of their
+size at three times the write time); dataset timestamps are off so that the same run gives
 the same contents apart from the wall-clock attributes ``timing`` and ``created``.
 """
 
@@ -68,14 +68,22 @@ def series_csv(series, columns) -> str:
     return "\n".join([",".join(columns), *text]) + "\n"
 
 
+#: largest snapshot array kept in one chunk (HDF5 allows up to 4 GiB per chunk)
+ONE_CHUNK_BYTES = 1 << 30
+
+
 def _ds(group, name, data, compress: bool = True):
     """A dataset; larger ones chunked and gzip-compressed, or (``compress=False``, snapshots)
-    stored plain with a Fletcher-32 checksum, so that damage is still detected on reading."""
+    stored plain with a Fletcher-32 checksum, so that damage is still detected on reading.
+    A snapshot array is one chunk (up to `ONE_CHUNK_BYTES`): h5py's default chunks are a few
+    tens of kB, each with its own checksum and index entry, which made a snapshot of the
+    default bed take about twice as long to write; snapshots are read whole."""
     data = np.asarray(data)
     kw = {}
     if data.size > 64:
+        one = data.shape if data.nbytes <= ONE_CHUNK_BYTES else True
         kw = ({"compression": "gzip", "compression_opts": 4, "shuffle": True, "chunks": True}
-              if compress else {"fletcher32": True, "chunks": True})
+              if compress else {"fletcher32": True, "chunks": one})
     return group.create_dataset(name, data=data, track_times=False, **kw)
 
 
