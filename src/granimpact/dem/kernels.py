@@ -493,16 +493,15 @@ def shaped_pairs_geometry(pi, pj, pos, radius, theta, width, shape_of, vstart, v
 @nb.njit(cache=True)
 def touching_contacts(start, pj, pos, radius, width, shape_of, fpair, kslot, geo, vstart,
                       region_of):
-    """The touching pairs of the contact list in slot order (`Simulation.contacts`): slots
-    (int64), their members i, j, feature and region ids (int64, -1 for disk pairs) and the
-    `TC_*` columns: forces from ``fpair``, the unit normal from j to i, the contact point
-    (x wrapped into the box) and the overlap. The slots ``kslot`` (increasing) have a shaped
+    """The touching pairs of the contact list in slot order (`Simulation.contacts`): their
+    members i, j, feature and region ids (int64, -1 for disk pairs) and the `TC_*` columns:
+    forces from ``fpair``, the unit normal from j to i, the contact point (x wrapped into
+    the box) and the overlap. The slots ``kslot`` (increasing) have a shaped
     member, with their `shaped_pairs_geometry` rows ``geo``; a shaped pair touches when it
     has a force. One pass in place of the numpy version's gathers and masks over all
     slots, with the same operations on each number (the same bits)."""
     n = start.shape[0] - 1
     npair = pj.shape[0]
-    slot = np.empty(npair, np.int64)
     ids = np.empty((npair, 4), np.int64)
     val = np.empty((npair, 9))
     m = 0
@@ -541,7 +540,6 @@ def touching_contacts(start, pj, pos, radius, width, shape_of, fpair, kslot, geo
                 on = x > 0
             if not on:
                 continue
-            slot[m] = p
             ids[m, 0] = a
             ids[m, 1] = b
             ids[m, 2] = feat
@@ -556,7 +554,7 @@ def touching_contacts(start, pj, pos, radius, width, shape_of, fpair, kslot, geo
             val[m, TC_FX] = fpair[p, 0]
             val[m, TC_FY] = fpair[p, 1]
             m += 1
-    return slot[:m], ids[:m], val[:m]
+    return ids[:m], val[:m]
 
 
 @nb.njit(cache=True)

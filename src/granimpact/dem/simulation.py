@@ -633,9 +633,9 @@ class Simulation:
         if k.size:
             geo = kernels.shaped_pairs_geometry(self.pi[k], c.j[k], s.pos, s.radius, s.theta,
                                                 s.width, *self._shape_args)
-        _, ids, v = kernels.touching_contacts(c.start, c.j, s.pos, s.radius, s.width,
-                                              s.shape_id, c.fpair, k, geo,
-                                              s.shape_table().vstart, self.region_of)
+        ids, v = kernels.touching_contacts(c.start, c.j, s.pos, s.radius, s.width,
+                                           s.shape_id, c.fpair, k, geo,
+                                           s.shape_table().vstart, self.region_of)
         out = {"i": ids[:, 0].astype(np.int32), "j": ids[:, 1].astype(np.int32),
                "fn": v[:, kernels.TC_FN], "ft": v[:, kernels.TC_FT], "nx": v[:, kernels.TC_NX],
                "ny": v[:, kernels.TC_NY], "cx": v[:, kernels.TC_CX], "cy": v[:, kernels.TC_CY],
