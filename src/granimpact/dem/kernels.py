@@ -520,11 +520,9 @@ def touching_contacts(start, pj, pos, radius, width, shape_of, fpair, kslot, geo
                 cy = geo[q, 4]
                 feat = np.int64(geo[q, 5])
                 on = x > 0 and fpair[p, 7] != 0.0
-                if feat >= 0:
+                if feat >= 0:  # a feature of the shaped member's polygon
                     sid = shape_of[a] if shape_of[a] >= 0 else shape_of[b]
-                    sid = max(sid, 0)
-                    region = region_of[min(max(2 * vstart[sid] + feat, 0),
-                                           region_of.shape[0] - 1)]
+                    region = region_of[2 * vstart[sid] + feat]
                 q += 1
             else:
                 dx = pos[a, 0] - pos[b, 0]
@@ -567,13 +565,10 @@ def contact_loads(i, j, fx, fy, nx, ny, overlap, radius):
     load = np.zeros(nb_)
     sig = np.zeros((nb_, 3))
     for side in range(2):
-        for m in range(i.shape[0]):
-            body = i[m] if side == 0 else j[m]
-            load[body] += math.hypot(fx[m], fy[m])
-    for side in range(2):
         sign = -1.0 if side == 0 else 1.0
         for m in range(i.shape[0]):
             body = i[m] if side == 0 else j[m]
+            load[body] += math.hypot(fx[m], fy[m])
             t = sign * (radius[body] - 0.5 * overlap[m])
             b0 = t * nx[m]  # centre -> contact
             b1 = t * ny[m]

@@ -337,31 +337,23 @@ class Simulation:
         disk pair's from its second member to its first, a pair with a shaped body's from
         the body to the grain (0 for two shaped bodies, which do not interact)."""
         s = self._s
-        n, _, k, _ = self._pair_geometry(self.pi, self.clist.j)
-        n[k] *= np.where(s.shape_id[self.pi[k]] >= 0, -1.0, 1.0)[:, None]
+        i, j = self.pi, self.clist.j
+        d = s.pos[i] - s.pos[j]
+        d[:, 0] -= s.width * np.round(d[:, 0] / s.width)
+        n = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+        k, geo = self._shaped_slot_geometry()
+        n[k] = geo[:, 1:3]  # the polygon's normal, from the body to the grain
         n[~np.isfinite(n)] = 0.0  # two disks at one point: no direction (and no spring)
         return np.column_stack([-n[:, 1], n[:, 0]])
 
-    def _pair_geometry(self, i: np.ndarray, j: np.ndarray) -> tuple:
-        """Of the pairs (i[m], j[m]) (memory positions): the unit normal from j to i, the
-        overlap (d), the indices k of the pairs with a shaped body and their
-        `kernels.shaped_pairs_geometry` rows, from which those pairs take both."""
-        s = self._s
-        d = s.pos[i] - s.pos[j]
-        d[:, 0] -= s.width * np.round(d[:, 0] / s.width)
-        r = np.hypot(d[:, 0], d[:, 1])
-        x = s.radius[i] + s.radius[j] - r
-        k = np.flatnonzero((s.shape_id[i] >= 0) | (s.shape_id[j] >= 0))
-        geo = None
-        if k.size:
-            geo = kernels.shaped_pairs_geometry(i[k], j[k], s.pos, s.radius, s.theta, s.width,
-                                                *self._shape_args)
-            x[k] = geo[:, 0]
-            # n from j to i: the polygon's normal points to the grain
-            sgn = np.where(s.shape_id[i[k]] >= 0, -1.0, 1.0)
-            d[k] = sgn[:, None] * geo[:, 1:3]
-            r[k] = 1.0
-        return d / r[:, None], x, k, geo
+    def _shaped_slot_geometry(self) -> tuple[np.ndarray, np.ndarray]:
+        """The slots with a shaped member (`kernels.slot_tables`) and their
+        `kernels.shaped_pairs_geometry` rows."""
+        s, k = self._s, self.sslots
+        if not k.size:
+            return k, np.zeros((0, 6))
+        return k, kernels.shaped_pairs_geometry(self.pi[k], self.clist.j[k], s.pos, s.radius,
+                                                s.theta, s.width, *self._shape_args)
 
     def _set_spring_vectors(self, vec: np.ndarray) -> None:
         """Store the spring vectors ``vec`` of the slots in each slot's own form."""
@@ -626,13 +618,7 @@ class Simulation:
         overlap) from the polygon distance; ``feature`` is its feature id (-1 for disk pairs)
         and ``region`` the region index of that feature (-1 for disk pairs)."""
         s, c = self._s, self.clist
-        k = np.zeros(0, np.int64)  # the slots with a shaped member
-        if (s.shape_id >= 0).any():
-            k = np.flatnonzero((s.shape_id[self.pi] >= 0) | (s.shape_id[c.j] >= 0))
-        geo = np.zeros((0, 6))
-        if k.size:
-            geo = kernels.shaped_pairs_geometry(self.pi[k], c.j[k], s.pos, s.radius, s.theta,
-                                                s.width, *self._shape_args)
+        k, geo = self._shaped_slot_geometry()
         ids, v = kernels.touching_contacts(c.start, c.j, s.pos, s.radius, s.width,
                                            s.shape_id, c.fpair, k, geo,
                                            s.shape_table().vstart, self.region_of)
@@ -661,11 +647,9 @@ class Simulation:
         [sxx, syy, sxy] (compression positive, force/length) over the disk area."""
         s = self.state
         ct = contacts if contacts is not None else self.contacts()
-        as_f = lambda name: np.asarray(ct[name], dtype=np.float64)  # noqa: E731
-        return kernels.contact_loads(np.ascontiguousarray(ct["i"], dtype=np.int64),
-                                     np.ascontiguousarray(ct["j"], dtype=np.int64), as_f("fx"),
-                                     as_f("fy"), as_f("nx"), as_f("ny"), as_f("overlap"),
-                                     s.radius)
+        i, j = (np.asarray(ct[k], dtype=np.int64) for k in ("i", "j"))
+        f = [np.asarray(ct[k], dtype=np.float64) for k in ("fx", "fy", "nx", "ny", "overlap")]
+        return kernels.contact_loads(i, j, *f, s.radius)
 
     def pair_forces(self) -> np.ndarray:
         """(n_pairs, 4) forces of the candidate pairs of the current step, one row per pair of
