@@ -146,6 +146,18 @@ def run_child(size: str, threads: int, steps: int, cache: str, timeout: float) -
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def caption(steps: int) -> str:
+    import datetime
+    import platform
+
+    return (f"Scaling (`python bench/bench_scale.py`), measured {datetime.date.today()} "
+            f"({platform.machine()}, {os.cpu_count()} cores): the default bed tiled 1, 7, 27, "
+            f"107 (and 167) times, the same impact, {steps} steps after contact, no snapshots. "
+            "The CPU time is that of the whole run (all threads, the contact list's set-up "
+            "and its rebuilds included); peak RSS is the child process's, with the compiled "
+            "kernels loaded (about 300 MB before the bed).")
+
+
 def table(rows: list[dict]) -> str:
     ref = {r["threads"]: r["cpu_ns_per_particle_step"] for r in rows if r["size"] == "6k"}
     lines = ["| bodies | threads | steps | M particle-steps/s (wall) | CPU ns per particle-step "
@@ -190,7 +202,7 @@ def main() -> None:
             r = run_child(size, t, a.steps, cache, a.timeout)
             rows.append(r)
             print(json.dumps(r), file=sys.stderr, flush=True)
-    text = table(rows)
+    text = caption(a.steps) + "\n\n" + table(rows)
     print(text, file=sys.stderr)
     if a.json:
         print(json.dumps(rows))

@@ -95,8 +95,8 @@ def test_compiled_variant_pass_matches_the_general_pass():
             epair, loads = sim.epair.copy(), sim.loads.copy()
             kernels.pair_forces(st.pos, st.vel, st.omega, st.radius, sim.pi, c.j,
                                 sim.prow, spring, fpair, epair, sim.table.rows, st.width,
-                                sim.dt, True, st.theta, *sim._shape_args, sim.rpos, loads,
-                                law_tag(law), sim.opos, True, sim.sslots, sim.m_eff,
+                                sim.dt, True, st.theta, *sim._shape_args, loads,
+                                law_tag(law), True, sim.sslots, sim.m_eff,
                                 sim.order)
             out.append((spring, fpair, epair, loads))
         assert np.count_nonzero(out[0][1][:, 2]) > n  # many contacts

@@ -74,8 +74,8 @@ def test_any_order_of_the_disk_slots_gives_the_same_bits(model):
         epair, loads = np.zeros_like(sim.epair), np.full_like(sim.loads, np.nan)
         kernels.pair_forces(st.pos, st.vel, st.omega, st.radius, sim.pi, c.j, sim.prow,
                             spring, fpair, epair, sim.table.rows, st.width, sim.dt, True,
-                            st.theta, *sim._shape_args, sim.rpos, loads, sim.law, sim.opos,
-                            True, sim.sslots, sim.m_eff, order)
+                            st.theta, *sim._shape_args, loads, sim.law, True, sim.sslots,
+                            sim.m_eff, order)
         out.append((spring, fpair, epair, loads))
     assert not np.isnan(out[0][3]).any()  # every load slot written
     assert np.count_nonzero(out[0][1][:, 2]) > 1000  # many contacts

@@ -2,12 +2,12 @@
 
 One time step of velocity Verlet is three passes:
 1. `kick_drift`: v += a dt/2, x += v dt (and the rebuild test);
-2. `pair_forces`: the load of every pair slot on each of its two members into `loads`,
-   where each body's loads lie in one run (those of its own slots, then those where it is
-   the second member), springs updated in place, and on the steps where they are read the
-   slot's forces into `fpair` (fx, fy on i, fn, ft, and the lever-arm torque shift);
-3. `sum_kick`: each body sums its run in order, then v += a dt/2. No atomics, so results
-   do not depend on thread scheduling.
+2. `pair_forces`: the load of every pair slot on its first member into `loads` (one row
+   per slot, in slot order), springs updated in place, and on the steps where they are
+   read the slot's forces into `fpair` (fx, fy on i, fn, ft, and the lever-arm torque shift);
+3. `sum_kick`: each body sums the loads of its own slots, then minus those of the slots
+   where it is the second member, in a fixed order, then v += a dt/2. No atomics, so
+   results do not depend on thread scheduling.
 
 The contact law is compiled for the parameter table at hand: `contact.law_flags` says what
 holds for all its rows (a linear spring, no tangential spring), and the kernels take it as
@@ -92,25 +92,24 @@ SHAPED = 16
 
 
 @nb.njit(parallel=True, cache=True)
-def slot_tables(kind, shape_of, start, pj, rstart, rev, inv_mass):
+def slot_tables(kind, shape_of, start, pj, rev, inv_mass):
     """What the force pass reads per pair slot, made once per contact list: the row of the
     flat parameter table (3 k_i + k_j, plus `SHAPED` when a member is a shaped body: one
     sequential read instead of two kinds and two shape ids of scattered bodies), the first
-    member i, where the slot's loads on i and on its second member j go in `pair_forces`'
-    ``loads`` (``opos``, ``rpos``), the slots with a shaped member (`pair_forces` does them
-    in a loop of their own) and the pair's reduced mass (a fixed body counts as infinite
-    mass), which saves the force pass two scattered reads and a division per slot.
+    member i, the slots with a shaped member (`pair_forces` does them in a loop of their
+    own), the pair's reduced mass (a fixed body counts as infinite mass), which saves the
+    force pass two scattered reads and a division per slot, and ``ridx``: for each reverse
+    slot q of the list (`ContactList.rev`, body j's in rstart[j]:rstart[j + 1]), the row of
+    ``loads`` that j takes minus.
 
-    Body i's run of loads starts at start[i] + rstart[i] (all runs before it hold one load
-    per slot of their own and one per reverse slot): first its own slots in slot order,
-    then its reverse slots in slot order, so a slot p of i goes to p + rstart[i] and the
-    q-th reverse slot of the list (`ContactList.rev`) to start[j + 1] + q."""
+    A disk slot p has one row, p: the load on i, whose negative (in fx, fy; the tangential
+    force and the torque shift are the same for both members) is the load on j. A shaped
+    slot, the k-th of ``sshaped``, also has row n_pairs + k: its members' torques differ."""
     n = start.shape[0] - 1
-    prow = np.empty(pj.shape[0], np.int32)
-    pi = np.empty(pj.shape[0], np.int32)
-    opos = np.empty(pj.shape[0], np.int64)
-    rpos = np.empty(pj.shape[0], np.int64)
-    m_eff = np.empty(pj.shape[0])
+    npair = pj.shape[0]
+    prow = np.empty(npair, np.int32)
+    pi = np.empty(npair, np.int32)
+    m_eff = np.empty(npair)
     for i in nb.prange(n):
         for p in range(start[i], start[i + 1]):
             j = pj[p]
@@ -120,10 +119,15 @@ def slot_tables(kind, shape_of, start, pj, rstart, rev, inv_mass):
                 r += SHAPED
             prow[p] = r
             pi[p] = i
-            opos[p] = p + rstart[i]
-        for q in range(rstart[i], rstart[i + 1]):
-            rpos[rev[q]] = start[i + 1] + q
-    return prow, pi, opos, rpos, np.flatnonzero(prow >= SHAPED), m_eff
+    sshaped = np.flatnonzero(prow >= SHAPED)
+    shaped_row = np.full(npair, -1, np.int64)
+    for k in range(sshaped.shape[0]):
+        shaped_row[sshaped[k]] = npair + k
+    ridx = np.empty(npair, np.int32)  # as `disk_order`: fewer than 2^31 slots
+    for q in nb.prange(npair):
+        p = rev[q]
+        ridx[q] = p if shaped_row[p] < 0 else shaped_row[p]
+    return prow, pi, ridx, sshaped, m_eff
 
 
 #: slots per block of `disk_order`: a block's bodies stay in cache between its two runs
@@ -167,10 +171,10 @@ def disk_order(pos, radius, pi, pj, prow, width):
 @nb.njit(parallel=True, cache=True, fastmath={"contract"})
 def pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair, rows,
                 width, dt, want_energy, theta, shape_of, vstart, verts, normals, rounding,
-                rpos, loads, tag, opos, want_f, shaped_slots, m_eff, order):
+                loads, tag, want_f, shaped_slots, m_eff, order):
     """The load of every pair slot p = (pi[p], pj[p]) on its first member into
-    ``loads[opos[p]]`` and on its second into ``loads[rpos[p]]`` (fx, fy, ft, torque shift:
-    what `_body_sum` reads, one run per body: `slot_tables`), springs updated in place, and
+    ``loads[p]`` (fx, fy, ft, torque shift: what `_body_sum` reads; a shaped slot's second
+    member has a row of its own, `slot_tables`), springs updated in place, and
     with ``want_f`` (or a shaped member) the pair's forces into ``fpair[p]``
     (`ContactList.fpair`: what `Simulation.contacts` reads; not needed on the steps in
     between). ``m_eff``: each slot's reduced mass (`slot_tables`); ``tag``: the
@@ -206,22 +210,17 @@ def pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair, row
             fpair[p, 2] = fn
             fpair[p, 3] = ft
             fpair[p, 4] = shift
-        o = np.uint64(opos[p])
-        loads[o, 0] = fx
-        loads[o, 1] = fy
-        loads[o, 2] = ft
-        loads[o, 3] = shift
+        loads[p, 0] = fx
+        loads[p, 1] = fy
+        loads[p, 2] = ft
+        loads[p, 3] = shift
         if not law & LAW_NO_SPRING:  # else the springs stay 0 (`Simulation.set_contact`)
             spring[p, 0] = sx
             spring[p, 1] = sy
         if want_energy:
             epair[p] = en
-        q = np.uint64(rpos[p])
-        loads[q, 0] = -fx
-        loads[q, 1] = -fy
-        loads[q, 2] = ft
-        loads[q, 3] = shift
     if shaped_slots.shape[0] > 0:
+        npair = pj.shape[0]
         for k in nb.prange(shaped_slots.shape[0]):
             law = law_of(tag)
             p = shaped_slots[k]
@@ -229,16 +228,17 @@ def pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair, row
             # gathers, measured 1.4x slower on the development machine
             _shaped_slot(pi[p], pj[p], p, prow[p] - SHAPED, pos, vel, omega, radius, theta,
                          m_eff[p], spring, fpair, epair, rows, width, dt, want_energy,
-                         shape_of, vstart, verts, normals, rounding, rpos, loads, law, opos)
+                         shape_of, vstart, verts, normals, rounding, npair + k, loads, law)
 
 
 @nb.njit(cache=True, fastmath={"contract"})
 def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, m_eff, spring, fpair, epair,
-                 rows, width, dt, want_energy, shape_of, vstart, verts, normals, rounding, rpos,
-                 loads, law, opos):
+                 rows, width, dt, want_energy, shape_of, vstart, verts, normals, rounding, q,
+                 loads, law):
     """Pair slot p = (i, j) with a shaped member (``m_eff``: its reduced mass); pairs of two
     shaped bodies do not interact. The torque on each member is explicit, so its loads carry
-    it as a torque shift with no tangential force."""
+    it as a torque shift with no tangential force: i's in row p of ``loads``, j's in row q
+    (with i's force, which j takes minus)."""
     hit = False
     g_first = shape_of[i] < 0
     # two calls rather than a swap of i and j: the parallel loop's index may be unsigned, and
@@ -254,14 +254,12 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, m_eff, spring, fp
     else:
         fx = fy = fn = ft = sx = sy = en = tg = tb = 0.0
         feat = -1
-    q = rpos[p]
-    o = opos[p]
     if not hit:
         for c in range(8):
             fpair[p, c] = 0.0
         for c in range(4):
             loads[q, c] = 0.0
-            loads[o, c] = 0.0
+            loads[p, c] = 0.0
         spring[p, 0] = 0.0
         spring[p, 1] = 0.0
         if want_energy:
@@ -276,12 +274,12 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, m_eff, spring, fp
     fpair[p, 5] = tg if g_first else tb
     fpair[p, 6] = tb if g_first else tg
     fpair[p, 7] = feat + 1.0
-    loads[o, 0] = fpair[p, 0]
-    loads[o, 1] = fpair[p, 1]
-    loads[o, 2] = 0.0
-    loads[o, 3] = fpair[p, 5]
-    loads[q, 0] = -fpair[p, 0]
-    loads[q, 1] = -fpair[p, 1]
+    loads[p, 0] = fpair[p, 0]
+    loads[p, 1] = fpair[p, 1]
+    loads[p, 2] = 0.0
+    loads[p, 3] = fpair[p, 5]
+    loads[q, 0] = fpair[p, 0]
+    loads[q, 1] = fpair[p, 1]
     loads[q, 2] = 0.0
     loads[q, 3] = fpair[p, 6]
     spring[p, 0] = sx
@@ -291,19 +289,28 @@ def _shaped_slot(i, j, p, row, pos, vel, omega, radius, theta, m_eff, spring, fp
 
 
 @nb.njit(inline="always", cache=True)
-def _body_sum(i, radius, start, rstart, loads):
-    """Contact force (fx, fy) and torque on body i: its run of ``loads`` (`slot_tables`:
-    its own slots, then the slots where it is the second member), in order: a fixed order
-    (no atomics, the same bits for any thread count) in one loop."""
+def _body_sum(i, radius, start, rstart, loads, ridx):
+    """Contact force (fx, fy) and torque on body i: the ``loads`` of its own slots, then
+    those of the slots where it is the second member (rows ``ridx``, `slot_tables`) with
+    their force taken minus, each in slot order: a fixed order (no atomics, the same bits
+    for any thread count). The second loop's rows are those of bodies just before i in
+    memory, whose own slots the pass has just read: they are still in cache, so one row
+    per slot (not one per member) halves what the force pass writes."""
     fx = 0.0
     fy = 0.0
     tq = 0.0
     shift = 0.0
-    for k in range(np.uint64(start[i] + rstart[i]), np.uint64(start[i + 1] + rstart[i + 1])):
-        fx += loads[k, 0]
-        fy += loads[k, 1]
-        tq += loads[k, 2]
-        shift += loads[k, 3]
+    for p in range(np.uint64(start[i]), np.uint64(start[i + 1])):
+        fx += loads[p, 0]
+        fy += loads[p, 1]
+        tq += loads[p, 2]
+        shift += loads[p, 3]
+    for q in range(np.uint64(rstart[i]), np.uint64(rstart[i + 1])):
+        r = np.uint64(ridx[q])
+        fx -= loads[r, 0]  # x - y is x + (-y) to the bit
+        fy -= loads[r, 1]
+        tq += loads[r, 2]
+        shift += loads[r, 3]
     # torque -(r_i - x/2) ft summed as -r_i sum(ft) + sum(x ft / 2); the shift is 0 with
     # the radius lever arm (a load of a shaped pair brings its whole torque as a shift)
     tq = tq * -radius[i] + shift
@@ -312,10 +319,10 @@ def _body_sum(i, radius, start, rstart, loads):
 
 @nb.njit(inline="always", cache=True)
 def _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads,
-                   force, torque, gravity, drag, half_dt, fix_x, fix_rot):
+                   ridx, force, torque, gravity, drag, half_dt, fix_x, fix_rot):
     """Body i's force and torque into ``force`` / ``torque``, then its second half kick;
     False for a wall particle (fixed: no kick)."""
-    fx, fy, tq = _body_sum(i, radius, start, rstart, loads)
+    fx, fy, tq = _body_sum(i, radius, start, rstart, loads, ridx)
     force[i, 0] = fx
     force[i, 1] = fy
     torque[i] = tq
@@ -376,12 +383,12 @@ def _kick_drift_body(i, pos, vel, omega, theta, inv_mass, inv_inertia, force, to
 
 
 @nb.njit(parallel=True, cache=True)
-def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads, force,
-             torque, gravity, drag, half_dt, fix_x, fix_rot):
+def sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads, ridx,
+             force, torque, gravity, drag, half_dt, fix_x, fix_rot):
     n = vel.shape[0]
     for i in nb.prange(n):
         _sum_kick_body(i, vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads,
-                       force, torque, gravity, drag, half_dt, fix_x, fix_rot)
+                       ridx, force, torque, gravity, drag, half_dt, fix_x, fix_rot)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -604,9 +611,9 @@ def region_forces(b, start, rstart, rev, fpair, feature_region, n_regions):
 
 @nb.njit(parallel=True, cache=True)
 def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, kind, start,
-                   rstart, loads, force, torque, gravity, drag, dt, width, fix_x, fix_rot,
-                   pos_at_build, is_big, thr2, thr2_big, shape_of, theta_at_build, terms,
-                   want_terms, rec, stash):
+                   rstart, loads, ridx, force, torque, gravity, drag, dt, width, fix_x,
+                   fix_rot, pos_at_build, is_big, thr2, thr2_big, shape_of, theta_at_build,
+                   terms, want_terms, rec, stash):
     """`sum_kick` of one step and `kick_drift` of the next in one pass over the bodies (one
     parallel region and one sweep of the arrays instead of two), the same operations in the
     same order. With ``want_terms``, each body's kinetic (translation, rotation) and
@@ -621,8 +628,8 @@ def sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass, inv_inertia, 
     for i in nb.prange(n):
         u = np.uint64(i)  # an unsigned index: no negative-index wraparound (`pair_forces`)
         if not _sum_kick_body(u, vel, omega, radius, inv_mass, inv_inertia, kind, start,
-                              rstart, loads, force, torque, gravity, drag, half_dt, fix_x,
-                              fix_rot):
+                              rstart, loads, ridx, force, torque, gravity, drag, half_dt,
+                              fix_x, fix_rot):
             continue
         if want_terms:
             _energy_terms(u, pos, vel, omega, mass, inv_inertia, gravity, terms)
@@ -699,9 +706,9 @@ ROW_COLUMNS = 14  # then fx, fy of each surface region of a shaped body
 def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, width,
             pos, vel, omega, theta, radius, mass, inv_mass, inv_inertia, kind, force, torque,
             fix_x, fix_rot, is_big, thr2, thr2_big, shape_of, vstart, verts, normals, rounding,
-            start, pi, pj, prow, spring, fpair, epair, rstart, rev, rpos, loads,
+            start, pi, pj, prow, spring, fpair, epair, rstart, rev, ridx, loads,
             pos_at_build, theta_at_build, rows, tag, rec, rec_every, feature_region, n_regions,
-            out, energy_last, opos, shaped_slots, m_eff, order):
+            out, energy_last, shaped_slots, m_eff, order):
     """Up to ``nmax`` velocity-Verlet steps in one call (no return to Python per step).
 
     Returns (steps completed, rebuild): with rebuild True, one more step has drifted and
@@ -737,16 +744,16 @@ def advance(nmax, pending, rebuild_every, steps0, t_start, dt, gravity, drag, wi
         want_e = recorded or (energy_last and done == nmax)
         pair_forces(pos, vel, omega, radius, pi, pj, prow, spring, fpair, epair,
                     rows, width, dt, want_e, theta, shape_of, vstart, verts, normals, rounding,
-                    rpos, loads, tag, opos, done == nmax, shaped_slots, m_eff, order)
+                    loads, tag, done == nmax, shaped_slots, m_eff, order)
         if done < nmax:  # a next step in this call: its kick and drift in the same pass
             drifted = sum_kick_drift(vel, omega, pos, theta, radius, mass, inv_mass,
-                                     inv_inertia, kind, start, rstart, loads, force, torque,
-                                     gravity, drag, dt, width, fix_x, fix_rot, pos_at_build,
+                                     inv_inertia, kind, start, rstart, loads, ridx, force,
+                                     torque, gravity, drag, dt, width, fix_x, fix_rot, pos_at_build,
                                      is_big, thr2, thr2_big, shape_of, theta_at_build, terms,
                                      recorded, rec, stash)
         else:
             sum_kick(vel, omega, radius, inv_mass, inv_inertia, kind, start, rstart, loads,
-                     force, torque, gravity, drag, half_dt, fix_x, fix_rot)
+                     ridx, force, torque, gravity, drag, half_dt, fix_x, fix_rot)
             if rec >= 0:
                 _stash_body(rec, pos, vel, omega, theta, stash)
         if rec >= 0:

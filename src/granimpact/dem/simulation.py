@@ -55,7 +55,7 @@ REORDER_MODES = ("auto", "on", "off")
 #: the per-body fields of `State` that a step changes
 _DYNAMIC = ("pos", "vel", "omega", "theta", "force", "torque")
 #: what `Simulation._use_list` makes for each contact list (`kernels.slot_tables`)
-_SLOT_TABLES = ("prow", "pi", "opos", "rpos", "sslots", "m_eff", "loads", "order")
+_SLOT_TABLES = ("prow", "pi", "ridx", "sslots", "m_eff", "loads", "order")
 
 
 def set_threads(threads: int | None) -> int:
@@ -258,12 +258,13 @@ class Simulation:
         return _ordered_pairs(i, j, history["spring"], self._s.shape_id)
 
     def _use_list(self, clist) -> None:
-        """Make ``clist`` the contact list, with its per-slot tables and load runs."""
+        """Make ``clist`` the contact list, with its per-slot tables and load rows."""
         s = self._s
         self.clist = clist
-        self.prow, self.pi, self.opos, self.rpos, self.sslots, self.m_eff = kernels.slot_tables(
-            s.kind, s.shape_id, clist.start, clist.j, clist.rstart, clist.rev, self.inv_mass)
-        self.loads = np.zeros((2 * clist.n_pairs, 4))
+        self.prow, self.pi, self.ridx, self.sslots, self.m_eff = kernels.slot_tables(
+            s.kind, s.shape_id, clist.start, clist.j, clist.rev, self.inv_mass)
+        # a row per slot, and a second for each slot with a shaped member (`slot_tables`)
+        self.loads = np.zeros((clist.n_pairs + len(self.sslots), 4))
         self.order = kernels.disk_order(s.pos, s.radius, self.pi, clist.j, self.prow, s.width)
 
     def _fast_grains(self) -> np.ndarray:
@@ -294,10 +295,10 @@ class Simulation:
         kernels.pair_forces(s.pos, s.vel, s.omega, s.radius, self.pi, c.j,
                             self.prow, c.spring, c.fpair, self.epair, self.table.rows,
                             s.width, self.dt if spring_dt is None else spring_dt,
-                            want_energy, s.theta, *self._shape_args, self.rpos, self.loads,
-                            self.law, self.opos, True, self.sslots, self.m_eff, self.order)
+                            want_energy, s.theta, *self._shape_args, self.loads, self.law, True,
+                            self.sslots, self.m_eff, self.order)
         kernels.sum_kick(s.vel, s.omega, s.radius, self.inv_mass, self.inv_inertia, s.kind,
-                         c.start, c.rstart, self.loads, s.force, s.torque, self.gravity,
+                         c.start, c.rstart, self.loads, self.ridx, s.force, s.torque, self.gravity,
                          self.drag, half_dt, self.fix_x, self.fix_rot)
 
     def _needs_rebuild(self, moved: int) -> bool:
@@ -535,10 +536,10 @@ class Simulation:
                 self.inv_mass, self.inv_inertia, s.kind, s.force, s.torque, self.fix_x,
                 self.fix_rot, c.big, thr2, thr2_big, sid, vstart, verts, normals,
                 rounding, c.start, self.pi, c.j, self.prow, c.spring, c.fpair,
-                self.epair, c.rstart, c.rev, self.rpos, self.loads, c.pos_at_build,
+                self.epair, c.rstart, c.rev, self.ridx, self.loads, c.pos_at_build,
                 c.theta_at_build, self.table.rows, self.law, self._mem(plan.index), plan.every,
-                plan.feature_region, plan.n_regions, out[k:], energy_last, self.opos,
-                self.sslots, self.m_eff, self.order)
+                plan.feature_region, plan.n_regions, out[k:], energy_last, self.sslots,
+                self.m_eff, self.order)
             self.steps = base + done
             k += done
             pending = False
