@@ -146,13 +146,14 @@ def run_child(size: str, threads: int, steps: int, cache: str, timeout: float) -
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def caption(steps: int) -> str:
+def caption(steps: int, repeats: int) -> str:
     import datetime
     import platform
 
     return (f"Scaling (`python bench/bench_scale.py`), measured {datetime.date.today()} "
             f"({platform.machine()}, {os.cpu_count()} cores): the default bed tiled 1, 7, 27, "
-            f"107 (and 167) times, the same impact, {steps} steps after contact, no snapshots. "
+            f"107 (and 167) times, the same impact, {steps} steps after contact, no snapshots; "
+            f"each row the run with the lowest CPU time of {repeats}, the sizes taking turns. "
             "The CPU time is that of the whole run (all threads, the contact list's set-up "
             "and its rebuilds included); peak RSS is the child process's, with the compiled "
             "kernels loaded (about 300 MB before the bed).")
@@ -183,6 +184,9 @@ def main() -> None:
     ap.add_argument("--threads", nargs="+", type=int, default=[1, 2], help="numba thread counts")
     ap.add_argument("--steps", type=int, default=300,
                     help="impact steps per run (small beds repeat it to 2e7 particle-steps)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="runs of each size and thread count, taking turns; the table keeps "
+                         "each one's lowest CPU time (a shared machine's speed drifts)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="time limit per child, s")
     ap.add_argument("--cache", default=None, help="bed cache folder (default: granimpact's)")
     ap.add_argument("--write", action="store_true", help="write the table into bench/README.md")
@@ -196,13 +200,20 @@ def main() -> None:
     from granimpact.io.bedfile import default_cache_dir
 
     cache = str(a.cache or default_cache_dir())
-    rows = []
-    for size in a.sizes:  # one at a time: the large sizes must not run side by side
-        for t in a.threads:
-            r = run_child(size, t, a.steps, cache, a.timeout)
-            rows.append(r)
-            print(json.dumps(r), file=sys.stderr, flush=True)
-    text = caption(a.steps) + "\n\n" + table(rows)
+    best: dict = {}
+    for _ in range(max(1, a.repeats)):  # rounds over all sizes, so drift touches each alike
+        for size in a.sizes:  # one at a time: the large sizes must not run side by side
+            for t in a.threads:
+                r = run_child(size, t, a.steps, cache, a.timeout)
+                print(json.dumps(r), file=sys.stderr, flush=True)
+                k = (size, t)
+                r["runs"] = best.get(k, {}).get("runs", 0) + 1
+                if k not in best or r["cpu_ns_per_particle_step"] < best[k]["cpu_ns_per_particle_step"]:
+                    best[k] = r
+                else:
+                    best[k]["runs"] = r["runs"]
+    rows = [best[(size, t)] for size in a.sizes for t in a.threads]
+    text = caption(a.steps, a.repeats) + "\n\n" + table(rows)
     print(text, file=sys.stderr)
     if a.json:
         print(json.dumps(rows))

@@ -263,8 +263,15 @@ class Simulation:
         self.clist = clist
         self.prow, self.pi, self.ridx, self.sslots, self.m_eff = kernels.slot_tables(
             s.kind, s.shape_id, clist.start, clist.j, clist.rev, self.inv_mass)
-        # a row per slot, and a second for each slot with a shaped member (`slot_tables`)
-        self.loads = np.zeros((clist.n_pairs + len(self.sslots), 4))
+        # a row per slot, and a second for each slot with a shaped member (`slot_tables`).
+        # Each force pass writes every row before the sums read them, so one buffer serves
+        # every list: on a large bed the rows are tens of MB, which a fresh allocation at
+        # each rebuild pays for in page faults (grown with some room when it is short)
+        rows = clist.n_pairs + len(self.sslots)
+        buf = getattr(self, "_load_rows", None)
+        if buf is None or len(buf) < rows:
+            buf = self._load_rows = np.empty((rows + rows // 8 + 64, 4))
+        self.loads = buf[:rows]
         self.order = kernels.disk_order(s.pos, s.radius, self.pi, clist.j, self.prow, s.width)
 
     def _fast_grains(self) -> np.ndarray:
