@@ -207,11 +207,8 @@ def main() -> None:
                 r = run_child(size, t, a.steps, cache, a.timeout)
                 print(json.dumps(r), file=sys.stderr, flush=True)
                 k = (size, t)
-                r["runs"] = best.get(k, {}).get("runs", 0) + 1
                 if k not in best or r["cpu_ns_per_particle_step"] < best[k]["cpu_ns_per_particle_step"]:
                     best[k] = r
-                else:
-                    best[k]["runs"] = r["runs"]
     rows = [best[(size, t)] for size in a.sizes for t in a.threads]
     text = caption(a.steps, a.repeats) + "\n\n" + table(rows)
     print(text, file=sys.stderr)

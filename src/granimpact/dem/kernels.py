@@ -92,7 +92,7 @@ SHAPED = 16
 
 
 @nb.njit(parallel=True, cache=True)
-def slot_tables(kind, shape_of, start, pj, rev, inv_mass):
+def slot_tables(kind, shape_of, start, pj, rstart, rev, inv_mass):
     """What the force pass reads per pair slot, made once per contact list: the row of the
     flat parameter table (3 k_i + k_j, plus `SHAPED` when a member is a shaped body: one
     sequential read instead of two kinds and two shape ids of scattered bodies), the first
@@ -119,14 +119,16 @@ def slot_tables(kind, shape_of, start, pj, rev, inv_mass):
                 r += SHAPED
             prow[p] = r
             pi[p] = i
-    sshaped = np.flatnonzero(prow >= SHAPED)
-    shaped_row = np.full(npair, -1, np.int64)
-    for k in range(sshaped.shape[0]):
-        shaped_row[sshaped[k]] = npair + k
     ridx = np.empty(npair, np.int32)  # as `disk_order`: fewer than 2^31 slots
     for q in nb.prange(npair):
-        p = rev[q]
-        ridx[q] = p if shaped_row[p] < 0 else shaped_row[p]
+        ridx[q] = rev[q]
+    sshaped = np.flatnonzero(prow >= SHAPED)
+    for k in range(sshaped.shape[0]):  # a few slots: find each among j's reverse slots
+        p = sshaped[k]
+        j = pj[p]
+        for q in range(rstart[j], rstart[j + 1]):
+            if rev[q] == p:
+                ridx[q] = npair + k
     return prow, pi, ridx, sshaped, m_eff
 
 
@@ -532,8 +534,7 @@ def touching_contacts(start, pj, pos, radius, width, shape_of, fpair, kslot, geo
                     region = region_of[2 * vstart[sid] + feat]
                 q += 1
             else:
-                dx = pos[a, 0] - pos[b, 0]
-                dx -= width * np.rint(dx / width)
+                dx = min_image(pos[a, 0] - pos[b, 0], width)
                 dy = pos[a, 1] - pos[b, 1]
                 r = math.hypot(dx, dy)
                 x = radius[a] + radius[b] - r

@@ -111,6 +111,7 @@ class Simulation:
         self._sort_due = False
         self._synced = True  # ``state`` holds the latest step
         self.clist = None
+        self._load_rows = None  # `_use_list`: the load rows' buffer, shared by every list
         self._use_contact(contact)
         self.dt = float(dt)
         self.gravity = contact.gravity if gravity is None else float(gravity)
@@ -262,13 +263,13 @@ class Simulation:
         s = self._s
         self.clist = clist
         self.prow, self.pi, self.ridx, self.sslots, self.m_eff = kernels.slot_tables(
-            s.kind, s.shape_id, clist.start, clist.j, clist.rev, self.inv_mass)
+            s.kind, s.shape_id, clist.start, clist.j, clist.rstart, clist.rev, self.inv_mass)
         # a row per slot, and a second for each slot with a shaped member (`slot_tables`).
         # Each force pass writes every row before the sums read them, so one buffer serves
         # every list: on a large bed the rows are tens of MB, which a fresh allocation at
         # each rebuild pays for in page faults (grown with some room when it is short)
         rows = clist.n_pairs + len(self.sslots)
-        buf = getattr(self, "_load_rows", None)
+        buf = self._load_rows
         if buf is None or len(buf) < rows:
             buf = self._load_rows = np.empty((rows + rows // 8 + 64, 4))
         self.loads = buf[:rows]
